@@ -297,7 +297,9 @@ class FrameReader:
                 start += 1
                 continue
             ftype, seq, plen = frame_header(self._buf, start)
-            frames.append((ftype, seq, bytes(self._buf[start + HEADER_SIZE : start + HEADER_SIZE + plen])))
+            frames.append(
+                (ftype, seq, bytes(self._buf[start + HEADER_SIZE : start + HEADER_SIZE + plen]))
+            )
             start += length
         self._shift(start)
         return frames
