@@ -1,0 +1,79 @@
+"""The recording layout: every topic, schema and metadata name of a tiltlog MCAP file.
+
+Everything that writes or reads a recording takes its names from here; docs/recording.md
+describes the same layout and tests/test_layout.py checks the two agree.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+
+PROFILE = "tiltlog"
+LIBRARY_PREFIX = "tiltlog"  # the MCAP header's library field: "tiltlog <version>"
+FORMAT_VERSION = "1"  # of this layout; in the session metadata
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A channel of the recording: its topic and the JSON schema its messages follow."""
+
+    topic: str
+    schema: str  # schema name, also the file tiltlog/schema/<schema>.json
+    description: str
+
+
+IMU = Topic("/imu", "tiltlog.ImuSample", "every sample: raw counts as sent, g, °/s, °C")
+TILT = Topic("/tilt", "tiltlog.TiltAngles", "every sample: accelerometer, gyro and board angles")
+FRAMES = Topic(
+    "/imu/frames", "tiltlog.FrameBatch", "lossless: the SAMPLE and TRUTH frames as received"
+)
+TRUTH = Topic("/truth", "tiltlog.Truth", "simulator only: the true angle of every sample")
+LINK = Topic("/link", "tiltlog.LinkStats", "once a second: frames ok, lost, CRC errors, resets")
+BOARD_STATUS = Topic("/board/status", "tiltlog.BoardStatus", "the board's STATUS frames")
+LOG = Topic("/log", "foxglove.Log", "board LOG frames, REPL text and tiltlog's own notes")
+MARKERS = Topic("/markers", "tiltlog.Marker", "markers set from the keyboard while recording")
+TRANSFORM = Topic("/tf", "foxglove.FrameTransform", "the board's tilt for the 3D panel")
+REPLAY_PREFIX = "/replay/"  # /replay/<label>: one topic per replayed configuration
+REPLAY_SCHEMA = "tiltlog.ReplayAngle"
+
+RECORDED_TOPICS = (IMU, TILT, FRAMES, TRUTH, LINK, BOARD_STATUS, LOG, MARKERS, TRANSFORM)
+
+# 3D view: the board frame rotates about x (the tilt axis) relative to the world frame.
+WORLD_FRAME = "world"
+BOARD_FRAME = "board"
+TRANSFORM_RATE_HZ = 50  # enough for a smooth 3D view; /tilt keeps every sample
+
+# Metadata records (name -> string map, MCAP Metadata)
+META_DEVICE = "tiltlog.device"  # the board's HELLO, every field as text
+META_SESSION = "tiltlog.session"  # experiment, trial, note, reference angles, host, version …
+META_LINK_SUMMARY = "tiltlog.link_summary"  # final link counters, written at close
+META_REPLAY = "tiltlog.replay"  # in replayed files: what was replayed, with which filters
+
+EXPERIMENTS = ("static", "long", "angles", "steps", "wheel", "free")
+
+# How often the recorder closes a zstd chunk and fsyncs: the most a crash can lose.
+FLUSH_INTERVAL_S = 1.0
+# SAMPLE frames per FrameBatch message; also closed at every flush.
+FRAME_BATCH_MAX = 1000
+
+
+def replay_topic(label: str) -> str:
+    return REPLAY_PREFIX + label
+
+
+@cache
+def schema_bytes(name: str) -> bytes:
+    """The JSON Schema text shipped as tiltlog/schema/<name>.json (package data)."""
+    return resources.files("tiltlog.schema").joinpath(name + ".json").read_bytes()
+
+
+def schema(name: str) -> dict:
+    return json.loads(schema_bytes(name))
+
+
+def schema_names() -> list[str]:
+    files = resources.files("tiltlog.schema").iterdir()
+    return sorted(f.name[: -len(".json")] for f in files if f.name.endswith(".json"))
