@@ -6,3 +6,7 @@ class TiltlogError(Exception):
     """Base of every error tiltlog reports to the user as one plain sentence."""
 
     exit_code = 1
+
+
+class ConfigError(TiltlogError):
+    """An invalid option or filter parameter, such as a non-positive noise variance."""
