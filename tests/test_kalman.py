@@ -1,0 +1,183 @@
+"""The Kalman filter: the library's equations, its fast paths, float32 and angle wrap."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.kalman import (
+    KalmanConfig,
+    board_acc_angle,
+    board_dt,
+    board_gyro_rate,
+    kalman_filter,
+    kalman_reference,
+)
+
+
+def tilt_recording(n=3000, seed=1, rate_hz=100.0):
+    """A slow tilt with noisy accelerometer, a biased gyro and jittery device dt."""
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz + rng.uniform(-2e-4, 2e-4, n)
+    t = np.cumsum(dt)
+    truth = 20.0 * np.sin(2 * np.pi * 0.2 * t)
+    rate = np.gradient(truth, t) + 0.4 + rng.normal(0, 0.2, n)
+    acc = truth + rng.normal(0, 0.3, n)
+    return acc, rate, dt, truth
+
+
+def filterpy_run(acc, rate, dt, config):
+    """The textbook filter with the matrices that reproduce the library (see kalman.py)."""
+    kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+    kf.x = np.array([[acc[0]], [0.0]])
+    kf.P = np.zeros((2, 2))
+    kf.H = np.array([[1.0, 0.0]])
+    kf.R = np.array([[config.r_measure]])
+    angles, biases, p00 = [acc[0]], [0.0], 0.0
+    for i in range(1, len(acc)):
+        step = dt[i]
+        kf.predict(
+            u=np.array([[rate[i]]]),
+            F=np.array([[1.0, -step], [0.0, 1.0]]),
+            B=np.array([[step], [0.0]]),
+            Q=np.diag([config.q_angle * step, config.q_bias * step]),
+        )
+        kf.update(np.array([[acc[i]]]))
+        angles.append(kf.x[0, 0])
+        biases.append(kf.x[1, 0])
+        p00 = kf.P[0, 0]
+    return np.array(angles), np.array(biases), p00
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_matches_filterpy_with_equivalent_matrices(backend):
+    acc, rate, dt, _ = tilt_recording()
+    config = KalmanConfig(q_angle=0.002, q_bias=0.004, r_measure=0.05)
+    angle, bias, p00 = filterpy_run(acc, rate, dt, config)
+    run = kalman_filter(acc, rate, dt, config, keep_history=True, backend=backend)
+    np.testing.assert_allclose(run.angle[0], angle, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.bias[0], bias, rtol=0, atol=1e-9)
+    assert run.final_p00[0] == pytest.approx(p00, abs=1e-12)
+    assert abs(run.final_bias[0] - 0.4) < 0.15  # the gyro's 0.4 °/s offset is learned
+
+
+def test_default_parameters_are_the_arduino_librarys():
+    assert KalmanConfig() == KalmanConfig(q_angle=0.001, q_bias=0.003, r_measure=0.03)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_fast_paths_reproduce_the_scalar_loop_bit_for_bit(precision):
+    acc, rate, dt, _ = tilt_recording(n=800)
+    config = KalmanConfig(q_angle=0.01, r_measure=0.1)
+    angle, bias = kalman_reference(acc, rate, dt, config, precision=precision)
+    for backend in ("numba", "numpy"):
+        run = kalman_filter(acc, rate, dt, config, precision=precision, keep_history=True,
+                            backend=backend)  # fmt: skip
+        assert run.backend == backend
+        np.testing.assert_array_equal(run.angle[0], angle)
+        np.testing.assert_array_equal(run.bias[0], bias)
+
+
+def test_sweep_equals_single_runs():
+    acc, rate, dt, _ = tilt_recording(n=1500)
+    configs = [
+        KalmanConfig(q_angle=qa, q_bias=qb, r_measure=r)
+        for qa in (0.0005, 0.001, 0.01)
+        for qb in (0.001, 0.003)
+        for r in (0.01, 0.03, 0.3)
+    ]
+    for precision in ("float64", "float32"):
+        sweep = kalman_filter(acc, rate, dt, configs, precision=precision, keep_history=True)
+        assert sweep.angle.shape == (len(configs), len(acc))
+        for row, config in enumerate(configs):
+            single = kalman_filter(acc, rate, dt, config, precision=precision, keep_history=True)
+            np.testing.assert_array_equal(sweep.angle[row], single.angle[0])
+            np.testing.assert_array_equal(sweep.gain[row], single.gain[0])
+        # different parameters really give different answers
+        assert np.ptp(sweep.angle[:, -1]) > 1e-3
+
+
+def test_float32_differs_from_float64_by_a_small_documented_amount():
+    # Two minutes at 100 Hz, the study's long experiment.
+    acc, rate, dt, _ = tilt_recording(n=12000, seed=4)
+    f64 = kalman_filter(acc, rate, dt).angle[0]
+    f32 = kalman_filter(acc, rate, dt, precision="float32").angle[0]
+    difference = np.abs(f64 - f32)
+    assert 0 < difference.max() < 2e-3  # degrees: float32 rounding, far below the 0.06° noise
+    assert np.sqrt(np.mean(difference**2)) < 5e-4
+
+
+def test_board_inputs_round_like_the_board():
+    a_num = np.array([0, 8192, -16384, 100], dtype=np.int16)
+    a_den = np.array([16384, 8192, 0, -16384], dtype=np.int16)
+    angle = board_acc_angle(a_num, a_den)
+    assert angle.dtype == np.float32
+    np.testing.assert_allclose(angle, [0.0, 45.0, -90.0, 179.650_33], atol=1e-4)
+    rate = board_gyro_rate(np.array([131, -131, 0]), bias_counts=0.5, lsb_per_dps=131.0, sign=-1)
+    assert rate.dtype == np.float32
+    expected = (np.float32(-1) * (np.float32([131, -131, 0]) - np.float32(0.5))) / np.float32(131)
+    np.testing.assert_array_equal(rate, expected)
+    assert board_dt(np.array([10_000, 9_987])).tolist() == pytest.approx([0.01, 0.009987])
+
+
+def rotating_wheel(n=2000, rate_dps=90.0, dt=0.01):
+    t = np.arange(n) * dt
+    truth_unwrapped = -170.0 + rate_dps * t  # passes +180 about every 4 s
+    acc = np.mod(truth_unwrapped + 180.0, 360.0) - 180.0
+    return acc, np.full(n, rate_dps), np.full(n, dt), truth_unwrapped
+
+
+def test_rotation_through_180_gives_no_glitch():
+    acc, rate, dt, truth = rotating_wheel()
+    wrapped = kalman_filter(acc, rate, dt).angle[0]
+    assert np.all((wrapped >= -180.0) & (wrapped < 180.0))
+    error = np.mod(wrapped - truth + 180.0, 360.0) - 180.0
+    assert np.abs(error).max() < 1e-6
+    unwrapped = kalman_filter(acc, rate, dt, unwrap_output=True).angle[0]
+    np.testing.assert_allclose(unwrapped, truth, atol=1e-6)
+    assert np.all(np.diff(unwrapped) > 0)
+
+
+def test_without_innovation_wrap_the_library_glitches_at_180():
+    acc, rate, dt, truth = rotating_wheel()
+    raw = kalman_filter(acc, rate, dt, wrap_innovation=False).angle[0]
+    error = np.mod(raw - truth + 180.0, 360.0) - 180.0
+    assert np.abs(error).max() > 10.0
+
+
+def test_unwrapped_output_matches_between_backends_and_precisions():
+    acc, rate, dt, truth = rotating_wheel(n=600, rate_dps=-250.0)
+    a = kalman_filter(acc, rate, dt, unwrap_output=True, backend="numba").angle
+    b = kalman_filter(acc, rate, dt, unwrap_output=True, backend="numpy").angle
+    np.testing.assert_array_equal(a, b)
+    c = kalman_filter(acc, rate, dt, unwrap_output=True, precision="float32").angle
+    np.testing.assert_allclose(c[0], truth, atol=1e-3)
+
+
+@pytest.mark.parametrize("field", ["q_angle", "q_bias", "r_measure"])
+@pytest.mark.parametrize("value", [0.0, -0.1, float("nan"), float("inf")])
+def test_non_positive_noise_is_a_config_error(field, value):
+    with pytest.raises(ConfigError, match=field):
+        KalmanConfig(**{field: value})
+
+
+def test_bad_inputs_are_whole_sentence_errors():
+    with pytest.raises(TiltlogError, match="one length"):
+        kalman_filter(np.zeros(3), np.zeros(4), 0.01)
+    with pytest.raises(TiltlogError, match="positive"):
+        kalman_filter(np.zeros(3), np.zeros(3), np.array([0.01, 0.0, 0.01]))
+    with pytest.raises(ConfigError, match="at least one"):
+        kalman_filter(np.zeros(3), np.zeros(3), 0.01, [])
+
+
+def test_importing_the_module_does_not_import_numba():
+    code = "import sys, tiltlog.kalman; print('numba' in sys.modules)"
+    repo = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=repo
+    )
+    assert out.stdout.strip() == "False"

@@ -1,0 +1,374 @@
+"""Two-state (angle, gyro bias) Kalman filter, step for step the TKJ Electronics Arduino library.
+
+State ``angle`` (°) and ``bias`` (°/s), covariance ``P`` (2×2, starts at zero), ``bias`` starts at
+0 and ``angle`` at the first accelerometer angle. Sample 0 only initialises; each later sample i
+runs one step with ``newAngle = acc_angle[i]``, ``newRate = gyro_rate[i]``, ``dt = dt[i]`` (the
+device-clock interval ending at sample i; ``dt[0]`` is ignored)::
+
+    # predict
+    rate   = newRate - bias
+    angle += dt * rate
+    P00   += dt * (dt*P11 - P01 - P10 + Q_angle)
+    P01   -= dt * P11
+    P10   -= dt * P11
+    P11   += Q_bias * dt
+    # update
+    S      = P00 + R_measure
+    K0     = P00 / S
+    K1     = P10 / S
+    y      = newAngle - angle
+    y      = y - 360 if y >= 180 else (y + 360 if y < -180 else y)      # wrap_innovation only
+    angle += K0 * y
+    bias  += K1 * y
+    P00_old, P01_old = P00, P01
+    P00   -= K0 * P00_old
+    P01   -= K0 * P01_old
+    P10   -= K1 * P00_old
+    P11   -= K1 * P01_old
+    angle  = angle - 360 if angle >= 180 else (angle + 360 if angle < -180 else angle)  # idem
+
+The library itself has neither wrap line. With ``wrap_innovation`` (the default) the innovation
+goes the short way round, so an angle passing ±180° (a wheel) does not drive the filter through
+a 360° transient; the state angle is kept in [-180, 180) too, which keeps float32 precision and
+keeps y within one turn so a single conditional ±360 suffices (valid while |dt·rate| < 180°).
+Whole turns are counted separately, so an unwrapped output is exact: ``angle + 360·turns``.
+
+Equivalence with the textbook filter (what tests/test_kalman.py checks against filterpy):
+with ``F = [[1, -dt], [0, 1]]``, ``B = [[dt], [0]]``, ``u = newRate``, ``H = [[1, 0]]``,
+``R = R_measure`` and ``Q = diag(Q_angle·dt, Q_bias·dt)``, the library's predict is exactly
+``F P Fᵀ + Q`` (expand ``(F P Fᵀ)₀₀ = P00 − dt·P01 − dt·P10 + dt²·P11``), and its update
+``P −= K H P`` is the simple form ``(I − K H) P``, algebraically equal to filterpy's Joseph form
+for the optimal gain; only rounding differs (≈1e-16 relative).
+
+``precision="float32"`` reproduces the RP2040 (MicroPython floats are IEEE binary32, and the
+bootrom's add/sub/mul/div round correctly): every input is rounded to float32 first and every
+operation above is done in float32 in the order written. Use :func:`board_acc_angle`,
+:func:`board_gyro_rate` and :func:`board_dt` to rebuild the board's own inputs from raw counts.
+
+A sweep runs many configurations in ONE pass: the sample loop is outside, the configurations are
+the inner loop (contiguous, so it vectorises). numba is used when installed (imported lazily so
+``import tiltlog.kalman`` stays cheap); otherwise a numpy path vectorised over configurations
+gives the same numbers, only slower.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from tiltlog.errors import ConfigError, TiltlogError
+
+Precision = Literal["float64", "float32"]
+Backend = Literal["auto", "numba", "numpy"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class KalmanConfig:
+    """Noise parameters of one filter; the defaults are the Arduino library's."""
+
+    q_angle: float = 0.001
+    q_bias: float = 0.003
+    r_measure: float = 0.03
+
+    def __post_init__(self) -> None:
+        for name in ("q_angle", "q_bias", "r_measure"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(
+                    f"Kalman parameter {name} must be a positive finite number, not {value!r}."
+                )
+
+
+@dataclass(frozen=True)
+class KalmanResult:
+    """Output of one pass; arrays are shaped (n_configs, n_samples)."""
+
+    configs: tuple[KalmanConfig, ...]
+    angle: np.ndarray  # degrees, float64; wrapped into [-180, 180) unless unwrapped was asked
+    bias: np.ndarray | None  # °/s per sample, when keep_history
+    gain: np.ndarray | None  # K0 per sample (0 at sample 0), when keep_history
+    final_bias: np.ndarray  # (n_configs,) °/s: the bias estimate after the last sample
+    final_p00: np.ndarray  # (n_configs,) angle variance after the last sample
+    precision: Precision
+    unwrapped: bool
+    backend: str
+
+
+def kalman_filter(
+    acc_angle: np.ndarray,
+    gyro_rate: np.ndarray,
+    dt: np.ndarray | float,
+    configs: KalmanConfig | Sequence[KalmanConfig] = KalmanConfig(),
+    *,
+    precision: Precision = "float64",
+    wrap_innovation: bool = True,
+    unwrap_output: bool = False,
+    keep_history: bool = False,
+    backend: Backend = "auto",
+) -> KalmanResult:
+    """Run one configuration, or sweep many in one pass, over the same samples."""
+    configs = (configs,) if isinstance(configs, KalmanConfig) else tuple(configs)
+    if not configs:
+        raise ConfigError("A Kalman sweep needs at least one configuration.")
+    if precision not in ("float64", "float32"):
+        raise ConfigError(f"Precision must be 'float64' or 'float32', not {precision!r}.")
+    dtype = np.float32 if precision == "float32" else np.float64
+    acc, rate, steps = _checked_inputs(acc_angle, gyro_rate, dt, dtype)
+    n, n_cfg = acc.shape[0], len(configs)
+
+    q_angle = np.array([c.q_angle for c in configs], dtype=dtype)
+    q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
+    r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
+    state = _initial_state(acc[0], n_cfg, dtype, wrap_innovation)
+    out_angle = np.empty((n, n_cfg), dtype=np.float64)
+    history_rows = n if keep_history else 1  # one scratch row: see _kalman_loop
+    out_bias = np.zeros((history_rows, n_cfg), dtype=np.float64)
+    out_gain = np.zeros((history_rows, n_cfg), dtype=np.float64)
+    # Options as numbers keep the compiled loop branch-free (see _kalman_loop).
+    half = dtype(180.0) if wrap_innovation else dtype(np.inf)
+    full = dtype(360.0)
+    turn_scale = 360.0 if unwrap_output else 0.0
+
+    loop, used = _select_loop(backend)
+    loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full, turn_scale,
+         out_angle, out_bias, out_gain, *state)
+
+    angle = out_angle.T
+    if not wrap_innovation and not unwrap_output:
+        angle = _wrap(angle)
+    return KalmanResult(
+        configs=configs,
+        angle=angle,
+        bias=out_bias.T if keep_history else None,
+        gain=out_gain.T if keep_history else None,
+        final_bias=state[1].astype(np.float64),
+        final_p00=state[2].astype(np.float64),
+        precision=precision,
+        unwrapped=unwrap_output or not wrap_innovation,
+        backend=used,
+    )
+
+
+def kalman_reference(
+    acc_angle: Sequence[float],
+    gyro_rate: Sequence[float],
+    dt: Sequence[float],
+    config: KalmanConfig = KalmanConfig(),
+    *,
+    precision: Precision = "float64",
+    wrap_innovation: bool = True,
+) -> tuple[list[float], list[float]]:
+    """The same filter as a plain scalar Python loop: (angle, bias) lists, angle wrapped.
+
+    It is the readable statement of the model that the fast paths are tested against, and the
+    pure-Python baseline the benchmark compares them with. In float32 every value is a numpy
+    float32 scalar, so each operation rounds exactly as the board's.
+    """
+    f = np.float32 if precision == "float32" else float
+    qa, qb, r = f(config.q_angle), f(config.q_bias), f(config.r_measure)
+    half, full = f(180.0), f(360.0)
+    angle, bias = f(acc_angle[0]), f(0.0)
+    if wrap_innovation:
+        angle = angle - full if angle >= half else angle
+    p00 = p01 = p10 = p11 = f(0.0)
+    angles, biases = [float(angle)], [float(bias)]
+    for i in range(1, len(acc_angle)):
+        new_angle, new_rate, step = f(acc_angle[i]), f(gyro_rate[i]), f(dt[i])
+        rate = new_rate - bias
+        angle += step * rate
+        p00 += step * (step * p11 - p01 - p10 + qa)
+        p01 -= step * p11
+        p10 -= step * p11
+        p11 += qb * step
+        s = p00 + r
+        k0 = p00 / s
+        k1 = p10 / s
+        y = new_angle - angle
+        if wrap_innovation:
+            y = y - full if y >= half else (y + full if y < -half else y)
+        angle += k0 * y
+        bias += k1 * y
+        p00_old, p01_old = p00, p01
+        p00 -= k0 * p00_old
+        p01 -= k0 * p01_old
+        p10 -= k1 * p00_old
+        p11 -= k1 * p01_old
+        if wrap_innovation:
+            angle = angle - full if angle >= half else (angle + full if angle < -half else angle)
+        angles.append(float(angle))
+        biases.append(float(bias))
+    return angles, biases
+
+
+def board_acc_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:
+    """The board's accelerometer angle, float32: atan2(a_num, a_den) * 180 / pi from int16 counts.
+
+    numpy's float32 arctan2 and the board's atan2f may differ in the last bit (neither promises
+    correct rounding); the +, *, / after it are exact float32 operations as on the board.
+    """
+    num = np.asarray(a_num).astype(np.float32)
+    den = np.asarray(a_den).astype(np.float32)
+    return np.arctan2(num, den) * np.float32(180.0) / np.float32(math.pi)
+
+
+def board_gyro_rate(
+    raw: np.ndarray, *, bias_counts: float, lsb_per_dps: float, sign: int = 1
+) -> np.ndarray:
+    """The board's gyro rate in °/s, float32: sign * (raw - bias_counts) / lsb_per_dps."""
+    if sign not in (1, -1):
+        raise ConfigError(f"The gyro sign must be +1 or -1, not {sign!r}.")
+    centred = np.asarray(raw).astype(np.float32) - np.float32(bias_counts)
+    return (np.float32(sign) * centred) / np.float32(lsb_per_dps)
+
+
+def board_dt(dt_us: np.ndarray) -> np.ndarray:
+    """The board's dt in seconds, float32: ticks_diff (µs, an int) / 1_000_000."""
+    return np.asarray(dt_us).astype(np.float32) / np.float32(1_000_000.0)
+
+
+def _checked_inputs(
+    acc_angle: np.ndarray, gyro_rate: np.ndarray, dt: np.ndarray | float, dtype: type
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    acc = np.ascontiguousarray(acc_angle, dtype=dtype)
+    rate = np.ascontiguousarray(gyro_rate, dtype=dtype)
+    if acc.ndim != 1 or acc.shape != rate.shape or acc.size == 0:
+        raise TiltlogError(
+            "The accelerometer angle and gyro rate must be non-empty 1-D series of one length, "
+            f"not shapes {np.shape(acc_angle)} and {np.shape(gyro_rate)}."
+        )
+    steps = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=dtype), acc.shape))
+    if not np.all(np.isfinite(steps[1:]) & (steps[1:] > 0)):
+        raise TiltlogError("Every time step dt after the first must be a positive finite number.")
+    return acc, rate, steps
+
+
+def _initial_state(first_angle, n_cfg: int, dtype: type, wrap_innovation: bool) -> list:
+    angle0 = dtype(first_angle)
+    if wrap_innovation and angle0 >= dtype(180.0):  # atan2 can return exactly +180
+        angle0 = angle0 - dtype(360.0)
+    angle = np.full(n_cfg, angle0, dtype=dtype)
+    zeros = [np.zeros(n_cfg, dtype=dtype) for _ in range(5)]  # bias, P00, P01, P10, P11
+    turns = np.zeros(n_cfg, dtype=np.float64)
+    return [angle, *zeros, turns]
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return angle - 360.0 * np.floor((angle + 180.0) / 360.0)  # np.mod is ~5x slower
+
+
+def _kalman_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
+                 out_angle, out_bias, out_gain,
+                 angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
+    """Scalar loops, samples outside and configurations inside; compiled by numba.
+
+    Branch-free so the configuration loop vectorises: the wraps are selects, and the options
+    arrive as numbers (half = +inf disables wrapping, turn_scale = 0 keeps the output wrapped).
+    Without history, bias and gain go to a one-row scratch (row 0 every time): a zero-size
+    array instead defeats LLVM's overlap check and the loop falls back to scalar code (4x slower).
+    """
+    n_cfg = q_angle.shape[0]
+    history_step = 1 if out_bias.shape[0] > 1 else 0
+    for c in range(n_cfg):
+        out_angle[0, c] = angle[c]
+    for i in range(1, acc.shape[0]):
+        new_angle = acc[i]
+        new_rate = rate[i]
+        step = dt[i]
+        row = i * history_step
+        for c in range(n_cfg):
+            b = bias[c]
+            a = angle[c] + step * (new_rate - b)
+            q00 = p00[c]
+            q01 = p01[c]
+            q10 = p10[c]
+            q11 = p11[c]
+            q00 += step * (step * q11 - q01 - q10 + q_angle[c])
+            q01 -= step * q11
+            q10 -= step * q11
+            q11 += q_bias[c] * step
+            s = q00 + r_measure[c]
+            k0 = q00 / s
+            k1 = q10 / s
+            y = new_angle - a
+            y = y - full if y >= half else (y + full if y < -half else y)
+            a += k0 * y
+            b += k1 * y
+            p00[c] = q00 - k0 * q00
+            p01[c] = q01 - k0 * q01
+            p10[c] = q10 - k1 * q00
+            p11[c] = q11 - k1 * q01
+            up = a >= half
+            down = a < -half
+            a = a - full if up else (a + full if down else a)
+            turns[c] += (1.0 if up else 0.0) - (1.0 if down else 0.0)
+            angle[c] = a
+            bias[c] = b
+            out_angle[i, c] = a + turn_scale * turns[c]
+            out_bias[row, c] = b
+            out_gain[row, c] = k0
+
+
+def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
+                out_angle, out_bias, out_gain,
+                angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
+    """The same steps with numpy arrays over configurations; the fallback without numba."""
+    keep_history = out_bias.shape[0] > 1
+    out_angle[0] = angle
+    a, b = angle.copy(), bias.copy()
+    q00, q01, q10, q11 = p00.copy(), p01.copy(), p10.copy(), p11.copy()
+    for i in range(1, acc.shape[0]):
+        new_angle, new_rate, step = acc[i], rate[i], dt[i]
+        a = a + step * (new_rate - b)
+        q00 = q00 + step * (step * q11 - q01 - q10 + q_angle)
+        q01 = q01 - step * q11
+        q10 = q10 - step * q11
+        q11 = q11 + q_bias * step
+        s = q00 + r_measure
+        k0 = q00 / s
+        k1 = q10 / s
+        y = new_angle - a
+        y = np.where(y >= half, y - full, np.where(y < -half, y + full, y))
+        a = a + k0 * y
+        b = b + k1 * y
+        q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
+        up, down = a >= half, a < -half
+        a = np.where(up, a - full, np.where(down, a + full, a))
+        turns += up
+        turns -= down
+        out_angle[i] = a + turn_scale * turns
+        if keep_history:
+            out_bias[i] = b
+            out_gain[i] = k0
+    angle[:], bias[:] = a, b
+    p00[:], p01[:], p10[:], p11[:] = q00, q01, q10, q11
+
+
+_compiled_loop = None
+
+
+def numba_available() -> bool:
+    """True when numba imports here (it is optional; the numpy path is the fallback)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _select_loop(backend: Backend):
+    global _compiled_loop
+    if backend not in ("auto", "numba", "numpy"):
+        raise ConfigError(f"The Kalman backend must be auto, numba or numpy, not {backend!r}.")
+    if backend == "numpy" or (backend == "auto" and not numba_available()):
+        return _numpy_loop, "numpy"
+    if not numba_available():
+        raise ConfigError("The numba backend was asked for but numba is not installed.")
+    if _compiled_loop is None:
+        import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
+
+        _compiled_loop = numba.njit(cache=True, error_model="numpy", nogil=True)(_kalman_loop)
+    return _compiled_loop, "numba"
