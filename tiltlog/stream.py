@@ -1,0 +1,563 @@
+"""Incremental decoder of the board's byte stream: frames, REPL text, counters, device time.
+
+Feed it whatever the port returned; each ``feed()`` returns a ``Batch``:
+
+* ``batch.samples`` — every valid SAMPLE frame of the chunk as numpy columns (``SampleBlock``:
+  seq, t_us, raw counts, on-board angle, unwrapped device ``time_ns``, ``boot`` index) plus the
+  raw frame bytes, decoded in bulk (tiltlog.bulk), never one Python object per sample;
+* ``batch.events`` — the rest, in stream order, as ``(index, record)`` pairs: ``index`` is the
+  number of this batch's samples that came before the record. Records are ``Hello``,
+  ``Status``, ``Ack``, ``Error``, ``Log``, ``Truth``, ``TextLine``, ``Reset`` and ``Frame``
+  (a CRC-valid frame of unknown type or with a payload too short for its type);
+* ``batch.stats`` — a ``LinkStats`` snapshot of the running counters.
+
+Framing (docs/protocol.md): find ``A5 5A`` with ``bytes.find``, wait for the whole frame
+(at most bp.MAX_FRAME bytes, so a corrupt LEN can never make us buffer more), check the CRC.
+On a CRC failure the search restarts at the byte after the rejected ``A5``, so a valid frame
+that begins inside a corrupt one is never skipped. Runs of SAMPLE frames take a fast path: a
+header compare and one crc32 per frame, the frames copied to the batch in one slice.
+
+Text: bytes outside valid frames are split at ``\\n`` (a trailing ``\\r`` dropped). A valid
+frame ends a pending partial line, so do a gap of ``line_timeout_ns`` between feeds (when the
+caller passes ``now_ns``) and a line reaching ``max_line`` bytes. A line is kept as a
+``TextLine`` if it is valid UTF-8 without control bytes other than BS, TAB, CR, ESC and
+Ctrl-D (raw REPL); otherwise its bytes are counted as discarded garbage. A line that shares
+bytes with a corrupt frame is therefore usually discarded whole.
+
+Sequence: every frame but TRUTH advances the board's u16 seq; a jump counts one gap and
+``(seq - expected) mod 65536`` frames lost.
+
+Boots and device time (tiltlog.devclock): a board reset shows as a HELLO with seq 0 (unless
+that seq was exactly the one expected: a HELLO answering CMD_GET_INFO at the wrap), or, when
+that HELLO was lost, as a SAMPLE/STATUS whose seq is below ``RESTART_SEQ_WINDOW`` while the
+device clock stepped backwards (ticks_diff < 0). Each reset emits a ``Reset`` event, bumps
+``boot`` and restarts the clock unwrap; the unwrapped ``time_ns`` keeps increasing across
+boots (the new boot starts after the previous boot's last time by its own first t_us), so a
+recording can use ``time_ns`` as one monotonic axis and ``boot`` to tell stretches apart; to
+map onto wall-clock time, pair ``Reset`` events with the host time of the batch they came in.
+The first HELLO of a decoder that has seen no frame yet starts boot 0 and is not a reset.
+
+``feed()`` never raises on any input. ``finish()`` ends the stream: bytes still waiting to
+complete a frame are re-examined as if no more will come.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from binascii import crc32
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from tiltlog import bulk
+from tiltlog.devclock import DeviceClock
+from tiltlog.firmware import binary_protocol as bp
+
+RESTART_SEQ_WINDOW = 1024  # a sequence "restarted near 0" after a reset whose HELLO was lost
+DEFAULT_MAX_LINE = 1024  # bytes; a longer run without \n is cut into lines of this size
+DEFAULT_LINE_TIMEOUT_NS = 500_000_000  # a partial line older than this is flushed
+
+_SYNC = bp.SYNC
+_SAMPLE_HEAD = bulk.SAMPLE_HEAD
+_RESIDUE = bulk.CRC_RESIDUE
+_SFS = bp.SAMPLE_FRAME_SIZE
+_SEQ_MOD = bp.SEQ_MODULO
+# Bytes that never occur in REPL text (BS, TAB, CR, ESC and Ctrl-D do; \n is the separator).
+_NOT_TEXT = re.compile(rb"[\x00-\x03\x05-\x07\x0a-\x0c\x0e-\x1a\x1c-\x1f\x7f]")
+_STATUS_KEYS = bp.STATUS_FIELDS[1:]  # t_us is a field of its own
+
+
+# ---------------------------------------------------------------------------- records
+
+
+@dataclass(frozen=True, slots=True)
+class Hello:
+    seq: int
+    info: MappingProxyType  # bp.HELLO_FIELDS -> value (uid as bytes)
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    seq: int
+    t_us: int
+    time_ns: int
+    boot: int
+    uptime_ms: int
+    samples: int
+    overruns: int
+    i2c_errors: int
+    dropped: int
+    loop_max_us: int
+
+
+@dataclass(frozen=True, slots=True)
+class Ack:
+    seq: int
+    cmd_type: int
+    cmd_seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class Error:
+    seq: int
+    cmd_type: int
+    cmd_seq: int
+    code: int
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
+class Log:
+    seq: int
+    level: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Truth:
+    seq: int  # the seq of the SAMPLE it describes
+    t_us: int
+    time_ns: int
+    boot: int
+    angle_deg: float
+    rate_dps: float
+
+
+@dataclass(frozen=True, slots=True)
+class TextLine:
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Reset:
+    boot: int  # the new boot index
+    reason: str  # "hello" or "clock" (seq restarted while the device clock went backwards)
+    seq: int  # seq of the frame that revealed it
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """A CRC-valid frame this host cannot interpret (unknown type, or payload too short)."""
+
+    type: int
+    seq: int
+    payload: bytes
+
+
+Record = Hello | Status | Ack | Error | Log | Truth | TextLine | Reset | Frame
+
+
+@dataclass(frozen=True, slots=True)
+class SampleBlock:
+    """The SAMPLE frames of one batch, as columns (row i = i-th sample of the batch)."""
+
+    seq: np.ndarray  # uint16
+    t_us: np.ndarray  # uint32, raw device ticks_us (wraps)
+    raw: np.ndarray  # int16 (n, 7): bp.RAW_FIELDS
+    angle: np.ndarray  # float32, degrees
+    time_ns: np.ndarray  # int64, unwrapped device time, monotonic across boots
+    boot: np.ndarray  # int32, boot index of each sample
+    frames: bytes  # the validated frames themselves, n * bp.SAMPLE_FRAME_SIZE bytes
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStats:
+    """Running counters of one decoder. Bytes add up:
+    bytes_in == bytes_frames + bytes_text + bytes_discarded + bytes_pending."""
+
+    bytes_in: int
+    bytes_frames: int  # inside valid frames
+    bytes_text: int  # in kept text lines, separators included
+    bytes_discarded: int  # neither: garbage and the bytes of corrupt frames
+    bytes_pending: int  # held back: a frame not yet complete, a partial line
+    frames_ok: int
+    frames_by_type: MappingProxyType  # type -> count of valid frames
+    crc_failures: int  # candidate frames (sync + whole length) rejected by the CRC
+    frames_truncated: int  # candidates cut off by finish()
+    frames_malformed: int  # CRC-valid, known type, payload too short (reported as Frame)
+    text_lines: int
+    lines_discarded: int
+    seq_gaps: int
+    frames_lost: int  # sum of the sequence gaps
+    resets: int
+    boot: int  # current boot index
+    ticks_period: int
+
+
+@dataclass(frozen=True, slots=True)
+class Batch:
+    samples: SampleBlock
+    events: tuple[tuple[int, Record], ...]
+    stats: LinkStats
+
+
+# ---------------------------------------------------------------------------- decoder
+
+
+@dataclass
+class _Counters:
+    bytes_in: int = 0
+    bytes_frames: int = 0
+    bytes_text: int = 0
+    bytes_discarded: int = 0
+    crc_failures: int = 0
+    frames_truncated: int = 0
+    frames_malformed: int = 0
+    text_lines: int = 0
+    lines_discarded: int = 0
+    seq_gaps: int = 0
+    frames_lost: int = 0
+    resets: int = 0
+    by_type: dict[int, int] = field(default_factory=dict)
+
+
+class StreamDecoder:
+    """Bytes in, in any chunking; ``Batch`` of samples, records and counters out."""
+
+    def __init__(
+        self,
+        *,
+        ticks_period: int = bp.TICKS_PERIOD_RP2040,
+        max_line: int = DEFAULT_MAX_LINE,
+        line_timeout_ns: int = DEFAULT_LINE_TIMEOUT_NS,
+    ) -> None:
+        self._max_line = max(1, int(max_line))
+        self._line_timeout_ns = line_timeout_ns
+        self._pending = b""  # from the first byte that may still begin a frame
+        self._line = bytearray()  # non-frame bytes since the last line end
+        self._last_data_ns: int | None = None
+        self._c = _Counters()
+        self._clock = DeviceClock(ticks_period)
+        self._expected: int | None = None  # next seq; None before the first frame of a boot
+        self._seen_frame = False
+        self.hello: MappingProxyType | None = None  # the latest HELLO's fields
+        # per-batch scratch, filled by the scan and consumed by _batch()
+        self._out = bytearray()  # validated SAMPLE frames
+        self._raw: list[tuple] = []  # (sample index, type or None, seq, payload or text)
+
+    # -- public ---------------------------------------------------------------
+
+    def feed(self, data: bytes | bytearray | memoryview, now_ns: int | None = None) -> Batch:
+        """Decode a chunk. now_ns (host monotonic ns, optional) enables the line timeout."""
+        if not isinstance(data, (bytes, bytearray)):
+            data = bytes(data)
+        if now_ns is not None:
+            last = self._last_data_ns
+            if self._line and last is not None and now_ns - last >= self._line_timeout_ns:
+                self._end_line(terminated=False)
+            if data:
+                self._last_data_ns = now_ns
+        if data:
+            self._c.bytes_in += len(data)
+            self._scan(self._pending + data if self._pending else data, final=False)
+        return self._batch()
+
+    def poll(self, now_ns: int) -> Batch:
+        """No bytes arrived by now_ns: flush a partial line that has waited too long."""
+        return self.feed(b"", now_ns)
+
+    def finish(self) -> Batch:
+        """End of stream: examine held-back bytes as if nothing more will come."""
+        if self._pending:
+            self._scan(self._pending, final=True)
+        if self._line:
+            self._end_line(terminated=False)
+        return self._batch()
+
+    @property
+    def stats(self) -> LinkStats:
+        c = self._c
+        return LinkStats(
+            bytes_in=c.bytes_in,
+            bytes_frames=c.bytes_frames,
+            bytes_text=c.bytes_text,
+            bytes_discarded=c.bytes_discarded,
+            bytes_pending=len(self._pending) + len(self._line),
+            frames_ok=sum(c.by_type.values()),
+            frames_by_type=MappingProxyType(dict(c.by_type)),
+            crc_failures=c.crc_failures,
+            frames_truncated=c.frames_truncated,
+            frames_malformed=c.frames_malformed,
+            text_lines=c.text_lines,
+            lines_discarded=c.lines_discarded,
+            seq_gaps=c.seq_gaps,
+            frames_lost=c.frames_lost,
+            resets=c.resets,
+            boot=self._clock.boot,
+            ticks_period=self._clock.period,
+        )
+
+    @property
+    def buffered_bytes(self) -> int:
+        """Bytes held between feeds (bounded by bp.MAX_FRAME - 1 + max_line)."""
+        return len(self._pending) + len(self._line)
+
+    # -- framing (the hot path) ----------------------------------------------
+
+    def _scan(self, buf: bytes | bytearray, final: bool) -> None:
+        mv = memoryview(buf)
+        n = len(buf)
+        find = buf.find
+        startswith = buf.startswith
+        out = self._out
+        c = self._c
+        last_sample = n - _SFS
+        pos = 0  # where to look for the next sync
+        mark = 0  # first byte not yet given to a frame or to the text
+        wait = -1  # start of a candidate frame still incomplete
+        while True:
+            p = find(_SYNC, pos)
+            if p < 0:
+                break
+            if startswith(_SAMPLE_HEAD, p):
+                # Fast path: a run of whole valid SAMPLE frames, copied out in one slice.
+                q = p
+                while q <= last_sample and startswith(_SAMPLE_HEAD, q):
+                    if crc32(mv[q + 2 : q + _SFS]) != _RESIDUE:
+                        break
+                    q += _SFS
+                if q > p:
+                    if mark < p:
+                        self._text(mv[mark:p])
+                    if self._line:
+                        self._end_line(terminated=False)
+                    out += mv[p:q]
+                    c.bytes_frames += q - p
+                    pos = mark = q
+                    continue
+            if p + 3 > n:
+                if not final:
+                    wait = p
+                    break
+                c.frames_truncated += 1
+                pos = p + 1
+                continue
+            length = bp.OVERHEAD + buf[p + 2]
+            if p + length > n:
+                if not final:
+                    wait = p
+                    break
+                c.frames_truncated += 1
+                pos = p + 1
+                continue
+            if crc32(mv[p + 2 : p + length]) != _RESIDUE:
+                c.crc_failures += 1
+                pos = p + 1
+                continue
+            if mark < p:
+                self._text(mv[mark:p])
+            if self._line:
+                self._end_line(terminated=False)
+            ftype = buf[p + 3]
+            if ftype == bp.SAMPLE and length == _SFS:  # (the fast path takes these first)
+                out += mv[p : p + length]
+            else:
+                seq = buf[p + 4] | buf[p + 5] << 8
+                payload = bytes(mv[p + bp.HEADER_SIZE : p + length - bp.CRC_SIZE])
+                self._raw.append((len(out) // _SFS, ftype, seq, payload))
+            c.bytes_frames += length
+            pos = mark = p + length
+        if wait < 0:
+            # No candidate left open; a last lone A5 may still be the first half of a sync.
+            wait = n - 1 if not final and n > mark and buf[n - 1] == bp.SYNC0 else n
+        if mark < wait:
+            self._text(mv[mark:wait])
+        self._pending = bytes(mv[wait:])
+        mv.release()
+
+    # -- text ----------------------------------------------------------------
+
+    def _text(self, seg: memoryview) -> None:
+        """Non-frame bytes, in stream order: split into lines of at most max_line bytes."""
+        data = bytes(seg)
+        line = self._line
+        most = self._max_line
+        start = 0
+        while True:
+            i = data.find(b"\n", start)
+            end = len(data) if i < 0 else i
+            while end - start > most - len(line):
+                take = most - len(line)
+                line += data[start : start + take]
+                start += take
+                self._end_line(terminated=False)
+            line += data[start:end]
+            if i < 0:
+                return
+            start = i + 1
+            self._end_line(terminated=True)
+
+    def _end_line(self, terminated: bool) -> None:
+        line = self._line
+        c = self._c
+        size = len(line) + terminated
+        body = line[:-1] if line.endswith(b"\r") else line
+        text = None
+        if not _NOT_TEXT.search(body):
+            try:
+                text = body.decode("utf-8")
+            except UnicodeDecodeError:
+                text = None
+        if text is None:
+            c.bytes_discarded += size
+            c.lines_discarded += 1
+        else:
+            c.bytes_text += size
+            c.text_lines += 1
+            self._raw.append((len(self._out) // _SFS, None, 0, text))
+        line.clear()
+
+    # -- records, sequence and clock (once per batch) -----------------------
+
+    def _batch(self) -> Batch:
+        frames = bytes(self._out)
+        self._out.clear()
+        raw_events, self._raw = self._raw, []
+        cols = bulk.decode_samples(frames)
+        n = len(cols.seq)
+        seq = cols.seq.astype(np.int64)
+        t = cols.t_us.astype(np.int64)
+        time_ns = np.empty(n, dtype=np.int64)
+        boot = np.empty(n, dtype=np.int32)
+        events: list[tuple[int, Record]] = []
+        done = 0
+        for index, ftype, fseq, payload in raw_events:
+            if index > done:
+                self._clocked(seq, t, done, index, time_ns, boot, events)
+                done = index
+            if ftype is None:
+                events.append((index, TextLine(payload)))
+            else:
+                self._c.by_type[ftype] = self._c.by_type.get(ftype, 0) + 1
+                record = self._record(index, ftype, fseq, payload, events)
+                events.append((index, record))
+        if n > done:
+            self._clocked(seq, t, done, n, time_ns, boot, events)
+        if n:
+            self._c.by_type[bp.SAMPLE] = self._c.by_type.get(bp.SAMPLE, 0) + n
+        samples = SampleBlock(cols.seq, cols.t_us, cols.raw, cols.angle, time_ns, boot, frames)
+        return Batch(samples, tuple(events), self.stats)
+
+    def _record(self, index: int, ftype: int, seq: int, payload: bytes, events: list) -> Record:
+        size = len(payload)
+        if ftype == bp.TRUTH and size >= bp.TRUTH_SIZE:
+            t_us, angle, rate = struct.unpack_from(bp.TRUTH_FMT, payload)
+            return Truth(seq, t_us, self._clock.peek(t_us), self._clock.boot, angle, rate)
+        if ftype == bp.STATUS and size >= bp.STATUS_SIZE:
+            values = struct.unpack_from(bp.STATUS_FMT, payload)
+            time_ns = np.empty(1, dtype=np.int64)
+            boot = np.empty(1, dtype=np.int32)
+            one = np.array([seq], dtype=np.int64)
+            self._clocked(one, np.array([values[0]], dtype=np.int64), 0, 1, time_ns, boot,
+                          events, index)
+            return Status(seq, values[0], int(time_ns[0]), int(boot[0]), *values[1:])
+        if ftype == bp.HELLO and size >= bp.HELLO_SIZE:
+            info = bp.unpack_hello(payload)
+            if seq == 0 and self._seen_frame and self._expected != 0:
+                self._new_boot("hello", seq, index, events)
+            self._seq_step(seq)
+            self._clock.set_period(info["ticks_period"])
+            self.hello = MappingProxyType(info)
+            return Hello(seq, self.hello)
+        if ftype == bp.TRUTH:  # too short: not in the sequence either
+            self._c.frames_malformed += 1
+            return Frame(ftype, seq, payload)
+        self._seq_step(seq)
+        if ftype == bp.ACK and size >= bp.ACK_SIZE:
+            return Ack(seq, *struct.unpack_from(bp.ACK_FMT, payload))
+        if ftype == bp.ERROR and size >= bp.ERROR_SIZE:
+            cmd, cmd_seq, code = struct.unpack_from(bp.ERROR_FMT, payload)
+            return Error(seq, cmd, cmd_seq, code, bp.unpack_text(payload, bp.ERROR_SIZE))
+        if ftype == bp.LOG and size >= 1:
+            return Log(seq, payload[0], bp.unpack_text(payload, 1))
+        if ftype in bp.FRAME_NAMES:
+            self._c.frames_malformed += 1
+        return Frame(ftype, seq, payload)
+
+    def _new_boot(self, reason: str, seq: int, index: int, events: list) -> None:
+        self._clock.new_boot()
+        self._c.resets += 1
+        self._expected = None
+        events.append((index, Reset(self._clock.boot, reason, seq)))
+
+    def _seq_step(self, seq: int) -> None:
+        expected = self._expected
+        if expected is not None and seq != expected:
+            self._c.seq_gaps += 1
+            self._c.frames_lost += (seq - expected) % _SEQ_MOD
+        self._expected = (seq + 1) % _SEQ_MOD
+        self._seen_frame = True
+
+    def _clocked(self, seq, t, a, b, time_ns, boot, events, index0=None) -> None:
+        """Sequence and clock of the clocked frames seq[a:b], t[a:b] (SAMPLE or STATUS).
+
+        Vectorised; split where a reset without HELLO shows (seq restarted near 0 while the
+        device clock stepped backwards). index0 is the event index for a single STATUS.
+        """
+        clock = self._clock
+        while a < b:
+            s = seq[a:b]
+            prev = np.empty_like(s)
+            prev[1:] = s[:-1] + 1
+            prev[0] = s[0] if self._expected is None else self._expected
+            gap = (s - prev) % _SEQ_MOD
+            restart = clock.is_backwards(t[a:b]) & (s < RESTART_SEQ_WINDOW)
+            r = int(np.argmax(restart)) if restart.any() else b - a
+            if r == 0:
+                # The first frame of a new boot whose HELLO was lost: frames 0 .. seq-1 of
+                # that boot are gone, not the distance from the old boot's sequence.
+                first = int(s[0])
+                self._new_boot("clock", first, a if index0 is None else index0, events)
+                if gap[0] and first:
+                    self._c.seq_gaps += 1
+                    self._c.frames_lost += first
+                self._expected = first
+                continue
+            end = a + r
+            g = gap[:r]
+            gaps = int(np.count_nonzero(g))
+            if gaps:
+                self._c.seq_gaps += gaps
+                self._c.frames_lost += int(g.sum())
+            self._expected = (int(s[r - 1]) + 1) % _SEQ_MOD
+            self._seen_frame = True
+            time_ns[a:end] = clock.steps(t[a:end])
+            boot[a:end] = clock.boot
+            a = end
+
+    def __repr__(self) -> str:
+        s = self.stats
+        return (
+            f"StreamDecoder(frames_ok={s.frames_ok}, crc_failures={s.crc_failures}, "
+            f"boot={s.boot}, buffered={self.buffered_bytes})"
+        )
+
+
+def decode_all(data: bytes | bytearray | memoryview) -> Batch:
+    """Decode a whole capture at once (feed + finish), e.g. for tests and tools."""
+    dec = StreamDecoder()
+    first = dec.feed(data)
+    last = dec.finish()
+    return merge_batches([first, last])
+
+
+def merge_batches(batches: list[Batch]) -> Batch:
+    """One batch from consecutive batches of one decoder (event indices shifted)."""
+    events: list[tuple[int, Any]] = []
+    offset = 0
+    for batch in batches:
+        events.extend((index + offset, rec) for index, rec in batch.events)
+        offset += len(batch.samples)
+    parts = [b.samples for b in batches]
+    samples = SampleBlock(
+        *(np.concatenate([getattr(p, name) for p in parts]) for name in
+          ("seq", "t_us", "raw", "angle", "time_ns", "boot")),
+        frames=b"".join(p.frames for p in parts),
+    )
+    return Batch(samples, tuple(events), batches[-1].stats)
