@@ -1,0 +1,80 @@
+# The on-board tilt filter: the two-state (angle, gyro bias) Kalman filter of TKJ Electronics'
+# Arduino "Kalman" library, written out literally so a float32 host replica can repeat it op
+# for op (tiltlog/kalman.py). Floats are 32-bit on the RP2040, 64-bit on CPython and in the
+# wasm MicroPython build; the operations and their order are the same everywhere.
+
+
+class Kalman:
+    """Angle/bias Kalman filter (TKJ Electronics); update() is one predict + correct step.
+
+    update(new_angle, new_rate, dt), in exactly this order (P is 2x2, starts at zeros):
+
+        rate = new_rate - bias
+        angle += dt * rate
+        P00 += dt * (dt * P11 - P01 - P10 + Q_angle)
+        P01 -= dt * P11
+        P10 -= dt * P11
+        P11 += Q_bias * dt
+        S = P00 + R_measure
+        K0 = P00 / S
+        K1 = P10 / S
+        y = new_angle - angle
+        if y >= 180 or y < -180: y = (y + 180) % 360 - 180   (Python's floored %)
+        angle += K0 * y
+        bias += K1 * y
+        P00_old = P00; P01_old = P01
+        P00 -= K0 * P00_old
+        P01 -= K0 * P01_old
+        P10 -= K1 * P00_old
+        P11 -= K1 * P01_old
+
+    The innovation y is wrapped into [-180, 180) so a measurement crossing +-180 deg is not a
+    360 deg jump; the wrap is skipped when y is already in range, so the usual case carries no
+    extra rounding. The angle state itself is not wrapped. reset(angle) starts the filter
+    over: angle = the given (first accelerometer) angle, bias = 0, P = 0.
+    """
+
+    def __init__(self, q_angle=0.001, q_bias=0.003, r_measure=0.03):
+        self.q_angle = q_angle
+        self.q_bias = q_bias
+        self.r_measure = r_measure
+        self.reset(0.0)
+
+    def reset(self, angle):
+        """Start over from this angle with zero bias and zero covariance."""
+        self.angle = angle
+        self.bias = 0.0
+        self.rate = 0.0
+        self.p00 = 0.0
+        self.p01 = 0.0
+        self.p10 = 0.0
+        self.p11 = 0.0
+
+    def update(self, new_angle, new_rate, dt):
+        """One step with the accelerometer angle (deg), gyro rate (deg/s) and dt (s)."""
+        # Locals for speed (attribute access is the expensive part on both interpreters);
+        # every line is one line of the docstring, in its order.
+        p11 = self.p11
+        p01 = self.p01
+        p10 = self.p10
+        rate = new_rate - self.bias
+        angle = self.angle + dt * rate
+        p00 = self.p00 + dt * (dt * p11 - p01 - p10 + self.q_angle)
+        p01 = p01 - dt * p11
+        p10 = p10 - dt * p11
+        p11 = p11 + self.q_bias * dt
+        s = p00 + self.r_measure
+        k0 = p00 / s
+        k1 = p10 / s
+        y = new_angle - angle
+        if y >= 180.0 or y < -180.0:
+            y = (y + 180.0) % 360.0 - 180.0
+        angle = angle + k0 * y
+        self.bias = self.bias + k1 * y
+        self.p00 = p00 - k0 * p00
+        self.p01 = p01 - k0 * p01
+        self.p10 = p10 - k1 * p00
+        self.p11 = p11 - k1 * p01
+        self.angle = angle
+        self.rate = rate
+        return angle
