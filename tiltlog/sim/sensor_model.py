@@ -100,7 +100,7 @@ class SensorParams:
     gyro_offset_dps: tuple[float, float, float] = (-2.7, 1.4, 0.9)
     #: Random walk of the zero-rate output, °/s per √s. Not in the datasheet; chosen so that a
     #: bias-calibrated gyro angle wanders by tenths of a degree over the study's 120 s (Exp 2).
-    gyro_bias_walk_dps_per_sqrt_s: float = 0.0015
+    gyro_bias_walk_dps_per_sqrt_s: float = 0.001
     #: ZRO change per °C. PS 6.1 allows ±20 °/s over -40..85 °C (0.16 °/s/°C worst case); a
     #: typical part is an order of magnitude better.
     gyro_offset_tempco_dps_per_c: float = 0.01
