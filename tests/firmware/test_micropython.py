@@ -1,0 +1,156 @@
+"""The firmware under the real MicroPython interpreter (wasm build, via tests/realclients.py).
+
+The same scenario (tests/firmware/scenario.py) with the same fakes (tests/firmware/fakes.py)
+runs under MicroPython and under CPython; the board's bytes must be identical and must decode
+to exactly the values the fake sensor produced.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+from functools import cache
+from pathlib import Path
+
+import fakes
+import scenario
+import streams
+
+from tiltlog.firmware import binary_protocol as bp
+from tiltlog.firmware import main
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from realclients import run_micropython  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+FILES = [REPO / "firmware", HERE / "fakes.py", HERE / "scenario.py"]
+
+DRIVER = """
+import main, binary_protocol as bp, fakes, scenario
+out, counters, served = scenario.run(main, bp, fakes)
+print("COUNTERS", repr(counters))
+print("SERVED", repr(served))
+times, overruns = scenario.run_loop(main, fakes, 40)
+print("LOOP", repr(times), overruns)
+with open("/out.bin", "wb") as f:
+    f.write(out)
+"""
+
+
+@cache
+def micropython_session():
+    result = run_micropython(FILES, DRIVER, timeout=120)
+    lines = dict(line.split(" ", 1) for line in result.stdout.splitlines() if " " in line)
+    return result.out_bytes, lines
+
+
+@cache
+def cpython_session():
+    return scenario.run(main, bp, fakes)
+
+
+def test_micropython_bytes_are_identical_to_cpython():
+    mp_out, lines = micropython_session()
+    cp_out, counters, served = cpython_session()
+    assert len(mp_out) > 300 * bp.SAMPLE_FRAME_SIZE
+    assert mp_out == cp_out
+    assert lines["COUNTERS"] == repr(counters)
+    assert lines["SERVED"] == repr(served)
+
+
+def test_micropython_stream_decodes_to_the_fake_sensor_values():
+    mp_out, _ = micropython_session()
+    _, _, served = cpython_session()
+    frames = streams.split_frames(mp_out)
+    # HELLO first with seq 0, then every frame numbered one after another.
+    assert frames[0][0] == bp.HELLO and frames[0][1] == 0
+    assert [seq for _, seq, _ in frames] == list(range(len(frames)))
+    hello = bp.unpack_hello(frames[0][2])
+    assert hello["uid"] == b"tiltlog!" and hello["sample_rate_hz"] == 200
+    samples = [bp.unpack_sample(p) for _, _, p in streams.of_type(frames, bp.SAMPLE)]
+    # The calibration reads come first (scenario.CALIB, then 16 more later): every SAMPLE is
+    # exactly one served read, in order, and no failed read produced a sample.
+    sample_reads = [k for k in served if k >= scenario.CALIB]
+    calib2 = [k for k in sample_reads if fakes.raw_values(k) not in [s[1] for s in samples]]
+    assert len(calib2) == 16  # CMD_CALIBRATE 16
+    expected = [fakes.raw_values(k) for k in sample_reads if k not in calib2]
+    assert [raw for _, raw, _ in samples] == expected
+    assert not set(scenario.FAIL_READS) & set(served)
+    # Kalman angles: the board's f32 output is the literal equations' result, exactly.
+    pairs = streams.replay_angles(frames)
+    assert len(pairs) == len(samples)
+    assert all(board == mine for board, mine in pairs)
+
+
+def test_micropython_answers_commands_fed_through_the_port():
+    mp_out, _ = micropython_session()
+    frames = streams.split_frames(mp_out)
+    acks = [struct.unpack(bp.ACK_FMT, p) for _, _, p in streams.of_type(frames, bp.ACK)]
+    errors = [
+        (struct.unpack_from(bp.ERROR_FMT, p), bp.unpack_text(p, bp.ERROR_SIZE))
+        for _, _, p in streams.of_type(frames, bp.ERROR)
+    ]
+    host_seqs = {}
+    for _, cmds in scenario.commands(bp):
+        for c in cmds:
+            c = c[c.index(bp.SYNC) :]
+            host_seqs[struct.unpack_from("<H", c, 4)[0]] = c[3]
+    assert [a[0] for a in acks] == [
+        bp.CMD_START,
+        bp.CMD_SET_RATE,
+        bp.CMD_SET_FILTER,
+        bp.CMD_GET_INFO,
+        bp.CMD_CALIBRATE,
+        bp.CMD_SET_RATE,
+        bp.CMD_STOP,
+        bp.CMD_EXIT,
+    ]
+    assert all(host_seqs[seq] == ftype for ftype, seq in acks)  # each ACK echoes its command
+    codes = [(e[0][0], e[0][2]) for e in errors]
+    assert codes == [
+        (bp.CMD_SET_RATE, bp.ERR_BAD_PAYLOAD),
+        (bp.CMD_SET_RATE, bp.ERR_BAD_VALUE),
+        (0x99, bp.ERR_UNKNOWN_COMMAND),
+        (bp.CMD_SET_FILTER, bp.ERR_BAD_VALUE),
+    ]
+    assert "2-byte payload, got 1" in errors[0][1]
+    # SET_RATE is followed by a HELLO with the new rate; the SAMPLE clock then ticks at it.
+    rates = [bp.unpack_hello(p)["sample_rate_hz"] for _, _, p in streams.of_type(frames, bp.HELLO)]
+    assert rates == [
+        200,
+        500,
+        500,
+        500,
+        500,
+        1000,
+    ]  # start, SET_RATE, SET_FILTER, INFO, CAL, SET_RATE
+    logs = [bp.unpack_text(p, 1) for _, _, p in streams.of_type(frames, bp.LOG)]
+    assert logs == [
+        "I2C read failed (errno 5): 1 failed reads so far",
+        "I2C read failed (errno 5): 4 failed reads so far",
+    ]
+
+
+def test_micropython_run_loop_keeps_a_fixed_rate():
+    _, lines = micropython_session()
+    times, overruns = scenario.run_loop(main, fakes, 40)
+    assert lines["LOOP"] == f"{times!r} {overruns}"
+    diffs = {b - a for a, b in zip(times, times[1:])}
+    assert diffs == {1000} and overruns == 0 and len(times) == 40
+
+
+def test_micropython_fake_clock_matches_the_real_ticks_arithmetic():
+    driver = """
+import time, fakes
+c = fakes.FakeClock()
+P = 1 << 30
+cases = [(0, 1), (1, 0), (0, P - 1), (P - 1, 0), (5, P // 2 + 5), (P // 2, 0), (123, 456)]
+for a, b in cases:
+    assert c.ticks_diff(a, b) == time.ticks_diff(a, b), (a, b)
+    for d in (-1, 1, P // 2 - 1, -(P // 2) + 1):
+        assert c.ticks_add(a, d) == time.ticks_add(a, d), (a, d)
+print("ok", time.ticks_add(0, -1) + 1)
+"""
+    result = run_micropython([HERE / "fakes.py"], driver)
+    assert result.stdout.split() == ["ok", str(fakes.TICKS_PERIOD)]
