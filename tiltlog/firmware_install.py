@@ -1,0 +1,117 @@
+"""Copy the firmware onto a board with mpremote (library side of `tiltlog firmware install`).
+
+The board's REPL is busy while the tiltlog loop streams (Ctrl-C is turned off, see
+docs/protocol.md), so install first sends CMD_EXIT over the port to hand it back, then runs
+mpremote: one session that copies every firmware file to the board's root and resets it, so
+the new main.py starts.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from tiltlog.errors import TiltlogError
+from tiltlog.firmware import binary_protocol as bp
+from tiltlog.firmware import firmware_dir
+
+# What the board needs, in the order it is copied; main.py last, so a board reset half-way
+# never starts a main.py whose modules are missing.
+FIRMWARE_FILES = ("binary_protocol.py", "config.py", "mpu6050.py", "kalman.py", "main.py")
+MPREMOTE_HINT = "pip install mpremote"
+
+
+class FirmwareInstallError(TiltlogError):
+    """mpremote is missing or failed, or the firmware files are not where they should be."""
+
+
+def find_mpremote() -> list[str]:
+    """The command that runs mpremote: the executable on PATH, else `python -m mpremote`."""
+    exe = shutil.which("mpremote")
+    if exe:
+        return [exe]
+    if importlib.util.find_spec("mpremote") is not None:
+        return [sys.executable, "-m", "mpremote"]
+    raise FirmwareInstallError(
+        f"mpremote is not installed, and tiltlog needs it to copy the firmware: {MPREMOTE_HINT}"
+    )
+
+
+def firmware_files(source: Path | None = None) -> list[Path]:
+    """The firmware files to copy, checked to exist."""
+    folder = Path(source) if source is not None else firmware_dir()
+    files = [folder / name for name in FIRMWARE_FILES]
+    missing = [f.name for f in files if not f.is_file()]
+    if missing:
+        raise FirmwareInstallError(f"{folder} lacks firmware file(s): {', '.join(missing)}")
+    return files
+
+
+def install_command(
+    port: str, files: Sequence[Path], mpremote: Sequence[str], *, reset: bool = True
+) -> list[str]:
+    """One mpremote invocation: connect, copy the files to the board's root, then reset."""
+    cmd = [*mpremote, "connect", port, "cp", *(str(f) for f in files), ":"]
+    if reset:
+        cmd += ["+", "reset"]
+    return cmd
+
+
+def exit_frame() -> bytes:
+    """A CMD_EXIT frame whose bytes do not contain 03 03 (the loop's other way out)."""
+    enc = bp.Encoder()
+    while True:
+        frame = bytes(enc.command(bp.CMD_EXIT))
+        if b"\x03\x03" not in frame:
+            return frame
+
+
+def release_board(port: str, *, settle_s: float = 0.3) -> bool:
+    """Ask a running tiltlog loop on `port` to give the REPL back; False if the port won't open.
+
+    mpremote's own Ctrl-C cannot stop a streaming loop (kbd_intr is off while it runs).
+    """
+    try:
+        import serial  # pyserial
+
+        with serial.serial_for_url(port, baudrate=115200, timeout=0.1) as link:
+            link.write(exit_frame())
+            link.flush()
+            time.sleep(settle_s)
+            link.reset_input_buffer()  # the frames it sent before leaving
+    except (ImportError, OSError, ValueError):  # serial.SerialException is an OSError
+        return False
+    return True
+
+
+def install(
+    port: str,
+    *,
+    source: Path | None = None,
+    reset: bool = True,
+    release: bool = True,
+    run: Callable[..., subprocess.CompletedProcess] = subprocess.run,
+    mpremote: Sequence[str] | None = None,
+) -> list[str]:
+    """Copy the firmware to the board on `port` (a device path or an mpremote shortcut).
+
+    Returns the names of the files copied. Raises FirmwareInstallError with mpremote's own
+    message when it fails.
+    """
+    files = firmware_files(source)
+    command = install_command(port, files, mpremote or find_mpremote(), reset=reset)
+    if release:
+        release_board(port)
+    proc = run(command, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        detail = (proc.stderr or proc.stdout or "").strip().splitlines()
+        raise FirmwareInstallError(
+            f"mpremote could not copy the firmware to {port} (exit {proc.returncode})"
+            + (f": {detail[-1]}" if detail else "")
+        )
+    return [f.name for f in files]
