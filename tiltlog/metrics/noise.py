@@ -1,0 +1,115 @@
+"""Noise of an angle series once the filter has settled (study Exp 1 and 2).
+
+The study takes the standard deviation after "the Kalman filter adjusted to the true value",
+excluding Tukey outliers (outside Q1 − 1.5·IQR, Q3 + 1.5·IQR). Here the start of the settled part
+is not eyeballed but derived from the filter itself (:func:`kalman_convergence`):
+
+1. the gain K0 depends only on dt and the noise parameters, not on the data, so it is computed
+   exactly; it has settled once it stays within 1 % of its final value;
+2. from then on an initial error decays like the slowest closed-loop mode of the steady filter,
+   ``A = (I − K H) F``; the transient is gone once that mode has shrunk to 1 %.
+
+The converged index is the sum of the two. For the defaults at 100 Hz that is about 2 s + 3 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltlog.angles import unwrap_deg
+from tiltlog.errors import TiltlogError
+from tiltlog.kalman import KalmanConfig, kalman_filter
+
+
+@dataclass(frozen=True)
+class NoiseStats:
+    std_iqr: float  # sample std (n − 1, as R's sd) of the settled part without Tukey outliers
+    std: float  # sample std of the settled part, outliers included
+    peak_to_peak: float  # of the settled part, outliers included
+    mean: float
+    n_used: int  # samples inside the Tukey fences
+    n_outliers: int
+    start_index: int  # first sample counted
+
+
+@dataclass(frozen=True)
+class Convergence:
+    index: int  # first sample after the filter's start-up transient (gain + error decay)
+    gain_settled_index: int
+    decay_samples: int  # samples for the slowest closed-loop mode to fall to 1 %
+    steady_gain: float  # K0 at the end
+
+
+def tukey_inliers(values: np.ndarray, *, k: float = 1.5) -> np.ndarray:
+    """Mask of values inside [Q1 − k·IQR, Q3 + k·IQR] (quartiles as R's default, type 7)."""
+    q1, q3 = np.percentile(values, [25.0, 75.0])
+    spread = q3 - q1
+    return (values >= q1 - k * spread) & (values <= q3 + k * spread)
+
+
+def noise_stats(angle: np.ndarray, *, start_index: int = 0) -> NoiseStats:
+    """Noise of ``angle[start_index:]`` in degrees (unwrapped, so a hold at ±180° is one level)."""
+    values = unwrap_deg(np.asarray(angle, dtype=float))[start_index:]
+    if values.size < 4:
+        raise TiltlogError(
+            f"Noise needs at least 4 samples after the start index, but only {values.size} remain."
+        )
+    inliers = values[tukey_inliers(values)]
+    return NoiseStats(
+        std_iqr=float(np.std(inliers, ddof=1)),
+        std=float(np.std(values, ddof=1)),
+        peak_to_peak=float(np.ptp(values)),
+        mean=float(np.mean(values)),
+        n_used=int(inliers.size),
+        n_outliers=int(values.size - inliers.size),
+        start_index=int(start_index),
+    )
+
+
+def kalman_convergence(
+    dt: np.ndarray | float,
+    config: KalmanConfig | None = None,
+    *,
+    n_samples: int | None = None,
+    tolerance: float = 0.01,
+) -> Convergence:
+    """Where the Kalman filter's start-up transient ends (see the module docstring)."""
+    config = KalmanConfig() if config is None else config
+    steps = np.asarray(dt, dtype=float)
+    if steps.ndim == 0:
+        if n_samples is None:
+            raise TiltlogError("A scalar dt needs n_samples to say how long the recording is.")
+        steps = np.full(n_samples, float(steps))
+    zeros = np.zeros(steps.size)
+    gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]
+    steady = float(gain[-1])
+    unsettled = np.nonzero(np.abs(gain - steady) > tolerance * steady)[0]
+    gain_settled = int(unsettled[-1] + 1) if unsettled.size else 0
+    decay = _decay_samples(float(np.median(steps[1:])) if steps.size > 1 else 0.01,
+                           config, tolerance)  # fmt: skip
+    return Convergence(
+        index=min(gain_settled + decay, steps.size),
+        gain_settled_index=gain_settled,
+        decay_samples=decay,
+        steady_gain=steady,
+    )
+
+
+def _decay_samples(step: float, config: KalmanConfig, tolerance: float) -> int:
+    """Samples for the slowest mode of the steady closed loop (I − K H) F to reach tolerance."""
+    transition = np.array([[1.0, -step], [0.0, 1.0]])
+    process = np.diag([config.q_angle * step, config.q_bias * step])
+    covariance = np.zeros((2, 2))
+    for _ in range(100_000):  # the Riccati recursion converges in a few thousand steps
+        predicted = transition @ covariance @ transition.T + process
+        gain = predicted[:, 0] / (predicted[0, 0] + config.r_measure)
+        updated = predicted - np.outer(gain, predicted[0])
+        if np.allclose(updated, covariance, rtol=1e-12, atol=0.0):
+            break
+        covariance = updated
+    closed_loop = (np.eye(2) - np.outer(gain, [1.0, 0.0])) @ transition
+    radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop))))
+    return int(math.ceil(math.log(tolerance) / math.log(radius))) if 0 < radius < 1 else 0

@@ -1,0 +1,98 @@
+"""Periodic motion (study Exp 5): frequency, amplitude, fit quality and smoothness.
+
+An oscillating angle (a wheel rocked back and forth) is fitted with offset + A·sin(2πft + φ):
+the frequency starts at the zero-padded spectrum's peak and is refined by a golden-section search
+on the least-squares residual (for a fixed f the fit is linear). A wheel that keeps turning
+(the unwrapped angle advances by more than a turn) is a rotation instead: its frequency is the
+turn rate from a straight-line fit, and the residual is the scatter about that line.
+
+Smoothness is the RMS of the second difference of the angle, in degrees at the recording's own
+sample rate: a smooth track has almost none, sample-to-sample noise shows up in full.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from tiltlog.angles import unwrap_deg
+from tiltlog.errors import TiltlogError
+
+
+@dataclass(frozen=True)
+class PeriodicFit:
+    kind: Literal["oscillation", "rotation"]
+    frequency_hz: float
+    amplitude_deg: float | None  # sinusoid amplitude; None for a rotation
+    offset_deg: float  # mean level (oscillation) or angle at the first sample (rotation)
+    phase_rad: float | None
+    rms_residual_deg: float  # to the fitted sinusoid (or line)
+    smoothness_deg: float  # RMS of the second difference
+
+
+def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
+    times = np.asarray(t, dtype=float)
+    values = unwrap_deg(np.asarray(angle, dtype=float))
+    if times.shape != values.shape or times.size < 16:
+        raise TiltlogError("A periodic fit needs at least 16 samples with one time each.")
+    smoothness = float(np.sqrt(np.mean(np.diff(values, 2) ** 2)))
+    rel = times - times[0]
+    if abs(values[-1] - values[0]) > 360.0:
+        slope, intercept = np.polyfit(rel, values, 1)
+        residual = values - (slope * rel + intercept)
+        return PeriodicFit(kind="rotation", frequency_hz=abs(float(slope)) / 360.0,
+                           amplitude_deg=None, offset_deg=float(intercept), phase_rad=None,
+                           rms_residual_deg=float(np.sqrt(np.mean(residual**2))),
+                           smoothness_deg=smoothness)  # fmt: skip
+    frequency = _refine(rel, values, _spectral_peak(rel, values))
+    coefficients, residual = _sinusoid_fit(rel, values, frequency)
+    c, s, offset = coefficients
+    return PeriodicFit(
+        kind="oscillation",
+        frequency_hz=frequency,
+        amplitude_deg=float(math.hypot(c, s)),
+        offset_deg=float(offset),
+        phase_rad=float(math.atan2(c, s)),  # A·sin(ωt + φ) = A·cos φ·sin ωt + A·sin φ·cos ωt
+        rms_residual_deg=residual,
+        smoothness_deg=smoothness,
+    )
+
+
+def _spectral_peak(rel: np.ndarray, values: np.ndarray) -> float:
+    step = float(np.median(np.diff(rel)))
+    uniform = np.interp(np.arange(rel[0], rel[-1], step), rel, values)
+    padded = 8 * uniform.size
+    spectrum = np.abs(np.fft.rfft(uniform - uniform.mean(), n=padded))
+    frequencies = np.fft.rfftfreq(padded, step)
+    spectrum[0] = 0.0
+    return float(frequencies[int(np.argmax(spectrum))])
+
+
+def _sinusoid_fit(rel, values, frequency) -> tuple[np.ndarray, float]:
+    w = 2 * math.pi * frequency
+    design = np.column_stack([np.cos(w * rel), np.sin(w * rel), np.ones_like(rel)])
+    coefficients, *_ = np.linalg.lstsq(design, values, rcond=None)
+    residual = values - design @ coefficients
+    return coefficients, float(np.sqrt(np.mean(residual**2)))
+
+
+def _refine(rel: np.ndarray, values: np.ndarray, coarse: float) -> float:
+    """Golden-section search for the frequency with the least residual near the spectral peak."""
+    half_width = 1.0 / (rel[-1] - rel[0])  # one spectral bin of the unpadded record
+    low, high = max(coarse - half_width, 1e-9), coarse + half_width
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = high - ratio * (high - low), low + ratio * (high - low)
+    fa, fb = _sinusoid_fit(rel, values, a)[1], _sinusoid_fit(rel, values, b)[1]
+    for _ in range(60):
+        if fa < fb:
+            high, b, fb = b, a, fa
+            a = high - ratio * (high - low)
+            fa = _sinusoid_fit(rel, values, a)[1]
+        else:
+            low, a, fa = a, b, fb
+            b = low + ratio * (high - low)
+            fb = _sinusoid_fit(rel, values, b)[1]
+    return float((low + high) / 2.0)
