@@ -1,0 +1,151 @@
+"""The tiltlog command line: thin typer commands that parse options and call library code.
+
+Heavy imports (numpy, pandas, mcap, serial) happen inside the commands that use them, so
+`tiltlog --help` starts fast. Every TiltlogError becomes one sentence on stderr and exit code 1;
+Ctrl-C becomes exit code 130 after the command has finished what it must (the recording file).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from tiltlog.errors import TiltlogError
+
+app = typer.Typer(
+    name="tiltlog",
+    help="Record, replay and analyse MPU6050 tilt experiments (MicroPython on an RP2040).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+firmware_app = typer.Typer(help="Put the tiltlog firmware on a board.", no_args_is_help=True)
+app.add_typer(firmware_app, name="firmware")
+
+
+def _fail(message: str, code: int = 1) -> None:
+    typer.echo(f"tiltlog: {message}", err=True)
+    raise typer.Exit(code)
+
+
+# ---- record ----
+@app.command()
+def record(
+    port: Annotated[
+        str,
+        typer.Option(
+            "--port",
+            "-p",
+            help="Device path, 'auto' (the one RP2040 attached) or a pyserial "
+            "URL: sim://SCENARIO?…, socket://HOST:PORT, loop://.",
+        ),
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="MCAP file to write (default: a name with experiment, trial and start time).",
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="Stop after this many seconds (default: Ctrl-C).")
+    ] = None,
+    rate: Annotated[
+        int | None, typer.Option(help="Ask the board for this sample rate, Hz.")
+    ] = None,
+    experiment: Annotated[
+        str, typer.Option(help="static, long, angles, steps, wheel or free.")
+    ] = "free",
+    trial: Annotated[int, typer.Option(help="Trial number, stored in the session metadata.")] = 1,
+    note: Annotated[str, typer.Option(help="Free text stored with the session.")] = "",
+    ref_angles: Annotated[
+        str | None, typer.Option(help="Reference angles in degrees, e.g. 0,30,45,60.")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing output file.")] = False,
+    live: Annotated[
+        bool | None,
+        typer.Option("--live/--no-live", help="Live status display (default: on a terminal)."),
+    ] = None,
+) -> None:
+    """Record a board's samples losslessly into an MCAP file."""
+    from tiltlog.record import RecordOptions, record_session
+    from tiltlog.session import parse_ref_angles
+
+    options = RecordOptions(
+        port=port,
+        output=output,
+        duration_s=duration,
+        rate_hz=rate,
+        experiment=experiment,
+        trial=trial,
+        note=note,
+        ref_angles=parse_ref_angles(ref_angles),
+        force=force,
+        live=sys.stderr.isatty() if live is None else live,
+    )
+    record_session(options)
+
+
+@app.command()
+def ports() -> None:
+    """List serial ports; likely tiltlog boards (RP2040, USB vendor 0x2E8A) are marked."""
+    from tiltlog.ports import describe_ports
+
+    typer.echo(describe_ports())
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def simulate(
+    ctx: typer.Context,
+    scenario: Annotated[str, typer.Argument(help="static, long, angles, steps, wheel or file.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="MCAP file to write.")],
+    force: Annotated[bool, typer.Option(help="Overwrite an existing output file.")] = False,
+    trial: Annotated[int, typer.Option(help="Trial number.")] = 1,
+) -> None:
+    """Record from the simulated device at full speed (scenario options as --name value)."""
+    from tiltlog.record import simulate_to_file
+
+    simulate_to_file(scenario, output, extra_args=list(ctx.args), force=force, trial=trial)
+
+
+@app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="A tiltlog MCAP recording.")],
+    json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Summarise a recording: duration, samples, rate, topics, link health, device, session."""
+    from tiltlog.info import describe_recording
+
+    typer.echo(describe_recording(file, as_json=json_out))
+
+
+# ---- firmware ----
+@firmware_app.command("install")
+def firmware_install(
+    port: Annotated[str, typer.Option("--port", "-p", help="The board's serial port.")],
+    dry_run: Annotated[bool, typer.Option(help="Print the mpremote commands only.")] = False,
+) -> None:
+    """Copy the tiltlog firmware onto a MicroPython board with mpremote."""
+    from tiltlog.firmware_install import install_firmware
+
+    install_firmware(port, dry_run=dry_run, echo=typer.echo)
+
+
+def main() -> None:
+    try:
+        app()
+    except TiltlogError as err:
+        typer.echo(f"tiltlog: {err}", err=True)
+        sys.exit(err.exit_code)
+    except KeyboardInterrupt:
+        typer.echo("tiltlog: interrupted.", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

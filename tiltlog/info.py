@@ -1,0 +1,85 @@
+"""`tiltlog info`: the first thing to run on a file — what it holds and how healthy the link was."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tiltlog import layout
+from tiltlog.reader import Recording, open_recording
+
+
+def recording_facts(rec: Recording) -> dict:
+    """Everything `info` reports, as plain data (the --json output)."""
+    samples = rec.topic_counts.get(layout.IMU.topic, 0)
+    duration = (rec.end_ns - rec.start_ns) * 1e-9 if rec.end_ns > rec.start_ns else 0.0
+    # n samples span n-1 intervals
+    rate = (samples - 1) / duration if duration > 0 and samples > 1 else 0.0
+    facts = {
+        "file": str(rec.path),
+        "complete": not rec.recovered,
+        "duration_s": round(duration, 6),
+        "samples": samples,
+        "achieved_rate_hz": round(rate, 3),
+        "topics": dict(sorted(rec.topic_counts.items())),
+        "link": dict(rec.link_summary),
+        "session": dict(rec.session),
+        "device": rec.device.to_metadata() if rec.device else {},
+    }
+    return facts
+
+
+def describe_recording(path: Path | str, *, as_json: bool = False) -> str:
+    rec = open_recording(path)
+    facts = recording_facts(rec)
+    if as_json:
+        return json.dumps(facts, indent=2)
+    return format_facts(facts)
+
+
+def format_facts(facts: dict) -> str:
+    lines = [f"{facts['file']}"]
+    if not facts["complete"]:
+        lines.append(
+            "  NOTE: the file was not closed (power cut or kill); everything up to the last "
+            "flushed second was recovered."
+        )
+    session = facts["session"]
+    lines.append(
+        f"  session   {session.get('experiment', '?')}, trial {session.get('trial', '?')}, "
+        f"started {session.get('started_utc', '?')} on {session.get('port', '?')}"
+    )
+    if session.get("note"):
+        lines.append(f"  note      {session['note']}")
+    if session.get("ref_angles_deg"):
+        lines.append(f"  reference {session['ref_angles_deg']} deg")
+    lines.append(
+        f"  samples   {facts['samples']} over {facts['duration_s']:.3f} s "
+        f"({facts['achieved_rate_hz']:.2f} Hz achieved)"
+    )
+    link = facts["link"]
+    if link:
+        lines.append(
+            f"  link      {link.get('frames_lost', '?')} frames lost "
+            f"({link.get('loss_percent', '?')} %), {link.get('crc_errors', '?')} CRC errors, "
+            f"{link.get('resets', '?')} resets, {link.get('bytes_discarded', '?')} bytes "
+            f"discarded, {link.get('text_lines', '?')} text lines"
+        )
+    else:
+        lines.append("  link      no link summary (the recording did not finish)")
+    device = facts["device"]
+    if device:
+        lines.append(
+            f"  device    firmware {device['firmware_version']}, uid {device['uid']}, "
+            f"{device['sample_rate_hz']} Hz, ±{device['accel_range_g']} g, "
+            f"±{device['gyro_range_dps']} °/s, DLPF {device['dlpf_cfg']}"
+        )
+        lines.append(f"  axes      {device['tilt_axes']}")
+        lines.append(
+            f"  filter    Q_angle {device['q_angle']}, Q_bias {device['q_bias']}, "
+            f"R_measure {device['r_measure']} (on the board)"
+        )
+    lines.append("  topics")
+    for topic, count in facts["topics"].items():
+        lines.append(f"    {topic:<16} {count:>9}")
+    return "\n".join(lines)

@@ -1,0 +1,149 @@
+"""JSON message bodies of the recording's topics (tiltlog/schema), built in bulk.
+
+Pure functions: numpy columns in, lists of UTF-8 JSON bytes out. Per-sample topics are
+formatted with one %-template per row over `.tolist()` columns — about 1–2 µs a message,
+several times cheaper than building a dict and calling json.dumps.
+
+Floats are written with %.9g (float32-exact for the board's angle; the raw counts, which are
+the lossless record, are integers). Non-finite values become null, as JSON has no NaN.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+
+import numpy as np
+
+_IMU = (
+    '{"device_time_s":%.6f,"seq":%d,"boot":%d,"t_us":%d,'
+    '"raw":{"ax":%d,"ay":%d,"az":%d,"temp":%d,"gx":%d,"gy":%d,"gz":%d},'
+    '"accel_g":{"x":%.7g,"y":%.7g,"z":%.7g},'
+    '"gyro_dps":{"x":%.7g,"y":%.7g,"z":%.7g},"temperature_c":%.5g}'
+)
+_TILT = (
+    '{"device_time_s":%.6f,"angle_acc_deg":%.9g,"angle_gyro_deg":%.9g,'
+    '"angle_board_kalman_deg":%.9g,"gyro_rate_dps":%.9g}'
+)
+_TRUTH = '{"device_time_s":%.6f,"angle_deg":%.9g,"rate_dps":%.9g}'
+
+
+def _finite(*columns: np.ndarray) -> bool:
+    return all(bool(np.isfinite(c).all()) for c in columns)
+
+
+def _rows(template: str, columns: list) -> list[bytes]:
+    return [(template % row).encode() for row in zip(*columns)]
+
+
+def _json_rows(keys: tuple[str, ...], columns: list) -> list[bytes]:
+    """Slow path for rows with NaN/inf: real JSON with null."""
+    out = []
+    for row in zip(*columns):
+        out.append(
+            json.dumps(
+                {
+                    k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in zip(keys, row)
+                }
+            ).encode()
+        )
+    return out
+
+
+def imu_messages(time_s, seq, boot, t_us, raw, accel_g, gyro_dps, temperature_c) -> list[bytes]:
+    """tiltlog.ImuSample bodies; raw is (n, 7) int16, accel_g and gyro_dps (n, 3)."""
+    cols = [time_s.tolist(), seq.tolist(), boot.tolist(), t_us.tolist()]
+    cols += [raw[:, k].tolist() for k in range(7)]
+    cols += [accel_g[:, k].tolist() for k in range(3)]
+    cols += [gyro_dps[:, k].tolist() for k in range(3)]
+    cols.append(temperature_c.tolist())
+    return _rows(_IMU, cols)  # every value is finite: it comes from int16 counts
+
+
+def tilt_messages(time_s, angle_acc, angle_gyro, angle_board, rate) -> list[bytes]:
+    """tiltlog.TiltAngles bodies."""
+    columns = [time_s, angle_acc, angle_gyro, angle_board, rate]
+    lists = [np.asarray(c, dtype=np.float64).tolist() for c in columns]
+    if _finite(*columns[1:]):
+        return _rows(_TILT, lists)
+    keys = (
+        "device_time_s",
+        "angle_acc_deg",
+        "angle_gyro_deg",
+        "angle_board_kalman_deg",
+        "gyro_rate_dps",
+    )
+    return _json_rows(keys, lists)
+
+
+def truth_messages(time_s, angle, rate) -> list[bytes]:
+    lists = [np.asarray(c, dtype=np.float64).tolist() for c in (time_s, angle, rate)]
+    if _finite(angle, rate):
+        return _rows(_TRUTH, lists)
+    return _json_rows(("device_time_s", "angle_deg", "rate_dps"), lists)
+
+
+def replay_messages(time_s, angle, bias, filter_name: str, config: str) -> list[bytes]:
+    """tiltlog.ReplayAngle bodies; bias is None for filters that estimate none."""
+    names = ',"filter":%s,"config":%s}' % (json.dumps(filter_name), json.dumps(config))
+    tail = names.replace("%", "%%")  # the names are data, not template fields
+    t = np.asarray(time_s, dtype=np.float64).tolist()
+    a = np.asarray(angle, dtype=np.float64).tolist()
+    if bias is None:
+        return _rows('{"device_time_s":%.6f,"angle_deg":%.9g,"bias_dps":null' + tail, [t, a])
+    b = np.asarray(bias, dtype=np.float64).tolist()
+    return _rows('{"device_time_s":%.6f,"angle_deg":%.9g,"bias_dps":%.9g' + tail, [t, a, b])
+
+
+def frame_batch_message(boot, sample_frames, sample_time_ns, truth_frames, truth_time_ns) -> bytes:
+    """tiltlog.FrameBatch: the frames exactly as received, base64, with their device times."""
+    return json.dumps(
+        {
+            "boot": int(boot),
+            "sample_count": len(sample_time_ns),
+            "sample_frames": base64.b64encode(sample_frames).decode(),
+            "sample_device_time_ns": base64.b64encode(
+                np.asarray(sample_time_ns, dtype="<i8").tobytes()
+            ).decode(),
+            "truth_count": len(truth_time_ns),
+            "truth_frames": base64.b64encode(truth_frames).decode(),
+            "truth_device_time_ns": base64.b64encode(
+                np.asarray(truth_time_ns, dtype="<i8").tobytes()
+            ).decode(),
+        },
+        separators=(",", ":"),
+    ).encode()
+
+
+def log_message(time_ns: int, level: int, message: str, name: str) -> bytes:
+    """foxglove.Log."""
+    sec, nsec = divmod(int(time_ns), 1_000_000_000)
+    return json.dumps(
+        {
+            "timestamp": {"sec": sec, "nsec": nsec},
+            "level": int(level),
+            "message": message,
+            "name": name,
+            "file": "",
+            "line": 0,
+        },
+        ensure_ascii=False,
+    ).encode()
+
+
+def transform_message(time_ns: int, angle_deg: float, parent: str, child: str) -> bytes:
+    """foxglove.FrameTransform: a rotation of the board about x by the tilt angle."""
+    sec, nsec = divmod(int(time_ns), 1_000_000_000)
+    half = math.radians(angle_deg) / 2 if math.isfinite(angle_deg) else 0.0
+    return (
+        '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":%s,"child_frame_id":%s,'
+        '"translation":{"x":0,"y":0,"z":0},"rotation":{"x":%.9g,"y":0,"z":0,"w":%.9g}}'
+        % (sec, nsec, json.dumps(parent), json.dumps(child), math.sin(half), math.cos(half))
+    ).encode()
+
+
+def plain_message(values: dict) -> bytes:
+    """Any small message (link stats, board status, markers) via json.dumps."""
+    return json.dumps(values, separators=(",", ":")).encode()

@@ -1,0 +1,355 @@
+"""`tiltlog record`: a board's stream into a recording, losing nothing that reached the host.
+
+The session: open the port, ask the board who it is (CMD_GET_INFO → HELLO), optionally set
+the rate, start streaming, then read → decode → write until the duration (device time),
+Ctrl-C, SIGTERM or a pulled cable; always stop the board and finish the file. Every second the
+chunk is closed and fsync'd and a /link message written. The display and the keyboard are
+optional collaborators (tiltlog.live), so the same loop runs under tests without a terminal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from tiltlog import layout
+from tiltlog.commands import CommandEncoder
+from tiltlog.errors import TiltlogError
+from tiltlog.firmware import binary_protocol as bp
+from tiltlog.ports import open_port
+from tiltlog.recording_writer import LOG_INFO, LOG_WARNING, RecordingWriter
+from tiltlog.session import Session, check_output_path, default_output_path, utc_now_iso
+from tiltlog.stream import Ack, Error, Hello, StreamDecoder, TextLine
+
+HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
+REPLY_TIMEOUT_S = 3.0
+READ_CHUNK = 65536
+
+
+class NotATiltlogBoard(TiltlogError):
+    pass
+
+
+class Disconnected(TiltlogError):
+    pass
+
+
+@dataclass(frozen=True)
+class RecordOptions:
+    port: str
+    output: Path | None = None
+    duration_s: float | None = None
+    rate_hz: int | None = None
+    experiment: str = "free"
+    trial: int = 1
+    note: str = ""
+    ref_angles: tuple[float, ...] = ()
+    force: bool = False
+    live: bool = False
+    quiet: bool = False
+
+
+@dataclass
+class LiveState:
+    """What the live display shows; updated by the loop, read by the display."""
+
+    path: Path
+    port: str
+    elapsed_s: float = 0.0
+    device_s: float = 0.0
+    samples: int = 0
+    rate_hz: float = 0.0
+    frames_ok: int = 0
+    frames_lost: int = 0
+    crc_errors: int = 0
+    resets: int = 0
+    bytes_discarded: int = 0
+    angle_acc: float | None = None
+    angle_board: float | None = None
+    file_size: int = 0
+    markers: int = 0
+    last_text: str = ""
+    typed: str = ""  # digits typed so far for a reference-angle marker
+
+
+@dataclass(frozen=True)
+class RecordResult:
+    path: Path
+    samples: int
+    duration_s: float
+    stop_reason: str
+    frames_lost: int
+    crc_errors: int
+    resets: int
+
+    def summary(self) -> str:
+        rate = self.samples / self.duration_s if self.duration_s > 0 else 0.0
+        return (
+            f"Recorded {self.samples} samples ({self.duration_s:.1f} s at {rate:.1f} Hz) to "
+            f"{self.path}; {self.frames_lost} frames lost, {self.crc_errors} CRC errors, "
+            f"{self.resets} board resets; stopped by {self.stop_reason}."
+        )
+
+
+@dataclass
+class _Stop:
+    reason: str | None = None
+    signals: list = field(default_factory=list)
+
+    def request(self, reason: str) -> None:
+        if self.reason is None:
+            self.reason = reason
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: _Stop):
+    """SIGINT and SIGTERM end the recording cleanly instead of killing it mid-write."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {}
+
+    def handler(signum, _frame):
+        stop.request("Ctrl-C" if signum == signal.SIGINT else "SIGTERM")
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+class _Link:
+    """The port, the decoder and the writer, glued: read → decode → write."""
+
+    def __init__(self, port, writer: RecordingWriter) -> None:
+        self.port = port
+        self.writer = writer
+        self.decoder = StreamDecoder()
+        self.commands = CommandEncoder()
+        self.text_seen: list[str] = []
+        self.replies: dict[int, object] = {}
+        self.hellos = 0
+
+    def send(self, encoded: tuple[int, bytes]) -> int:
+        seq, frame = encoded
+        try:
+            self.port.write(frame)
+        except Exception as err:  # pyserial raises SerialException, OSError, or its timeout
+            raise _as_disconnect(err) from err
+        return seq
+
+    def pump(self) -> int:
+        """Reads what is there (waits up to the port timeout) and records it; returns bytes."""
+        try:
+            waiting = self.port.in_waiting
+            data = self.port.read(min(max(waiting, 1), READ_CHUNK))
+        except Exception as err:
+            raise _as_disconnect(err) from err
+        now = time.time_ns()
+        batch = (
+            self.decoder.feed(data, time.monotonic_ns())
+            if data
+            else self.decoder.poll(time.monotonic_ns())
+        )
+        for _index, record in batch.events:
+            if isinstance(record, (Ack, Error)):
+                self.replies[record.cmd_seq] = record
+            elif isinstance(record, Hello):
+                self.hellos += 1
+            elif isinstance(record, TextLine) and len(self.text_seen) < 20:
+                self.text_seen.append(record.text)
+        self.writer.handle(batch, now)
+        return len(data)
+
+    def finish(self) -> None:
+        self.writer.handle(self.decoder.finish(), time.time_ns())
+
+    def command(self, encoded, what: str, timeout: float = REPLY_TIMEOUT_S) -> None:
+        """Sends a command and waits for its ACK; an ERROR or silence is a clear failure."""
+        seq = self.send(encoded)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.pump()
+            reply = self.replies.pop(seq, None)
+            if isinstance(reply, Ack):
+                return
+            if isinstance(reply, Error):
+                raise TiltlogError(f"The board refused to {what}: {reply.message}.")
+        raise TiltlogError(
+            f"The board did not answer the request to {what} within {timeout:g} s; "
+            "check the cable and try again."
+        )
+
+    def hello(self, timeout: float = HELLO_TIMEOUT_S) -> None:
+        """Asks for HELLO until one arrives; a device that never answers is not our board."""
+        deadline = time.monotonic() + timeout
+        next_ask = 0.0
+        while self.writer.device is None:
+            now = time.monotonic()
+            if now >= deadline:
+                raise NotATiltlogBoard(_not_a_board_message(self.port.name, self.text_seen))
+            if now >= next_ask:
+                self.send(self.commands.get_info())
+                next_ask = now + 1.0
+            self.pump()
+
+
+def _not_a_board_message(port: str, text: list[str]) -> str:
+    if text:
+        shown = " | ".join(t.strip() for t in text[:3] if t.strip())[:200]
+        return (
+            f"The device on {port} sent no tiltlog HELLO within {HELLO_TIMEOUT_S:g} s, only "
+            f"text ({shown}); it is probably running the MicroPython REPL without the tiltlog "
+            f"firmware: run tiltlog firmware install --port {port}."
+        )
+    return (
+        f"The device on {port} sent nothing tiltlog understands within {HELLO_TIMEOUT_S:g} s; "
+        f"is it a board with the tiltlog firmware? (tiltlog firmware install --port {port})"
+    )
+
+
+def _as_disconnect(err: Exception) -> TiltlogError:
+    return Disconnected(f"the port failed ({err})")
+
+
+def record_session(options: RecordOptions, *, display=None, keys=None) -> RecordResult:
+    """Records until a stop condition; returns what was recorded. Raises TiltlogError."""
+    session = Session(
+        experiment=options.experiment,
+        trial=options.trial,
+        note=options.note,
+        ref_angles=options.ref_angles,
+        started_utc=utc_now_iso(),
+        port=options.port,
+        scenario=options.port if options.port.startswith("sim://") else "",
+    )
+    if options.duration_s is not None and options.duration_s <= 0:
+        raise TiltlogError(f"--duration must be positive, not {options.duration_s:g}.")
+    if options.rate_hz is not None and not bp.MIN_RATE_HZ <= options.rate_hz <= bp.MAX_RATE_HZ:
+        raise TiltlogError(
+            f"--rate must be between {bp.MIN_RATE_HZ} and {bp.MAX_RATE_HZ} Hz, "
+            f"not {options.rate_hz}."
+        )
+    path = options.output or default_output_path(session, datetime.now())
+    check_output_path(path, force=options.force)
+    port = open_port(options.port)
+    if display is None and options.live:
+        from tiltlog.live import LiveDisplay
+
+        display = LiveDisplay()
+    if keys is None and options.live:
+        from tiltlog.live import KeyReader
+
+        keys = KeyReader()
+    try:
+        return _record(port, path, session, options, display, keys)
+    finally:
+        with contextlib.suppress(Exception):
+            port.close()
+
+
+def _record(port, path, session, options, display, keys) -> RecordResult:
+    writer = RecordingWriter(path, session)
+    link = _Link(port, writer)
+    stop = _Stop()
+    state = LiveState(path=path, port=options.port)
+    started = time.monotonic()
+    failure: TiltlogError | None = None
+    with (
+        _stop_on_signals(stop),
+        display or contextlib.nullcontext(),
+        keys or contextlib.nullcontext(),
+    ):
+        try:
+            link.send(link.commands.stop())  # a board left streaming by an earlier session
+            link.hello()
+            if options.rate_hz is not None:
+                link.command(link.commands.set_rate(options.rate_hz), f"set {options.rate_hz} Hz")
+            link.command(link.commands.start(), "start streaming")
+            writer.log(LOG_INFO, f"recording started on {options.port}", "tiltlog", time.time_ns())
+            _loop(link, writer, options, stop, state, started, display, keys)
+        except Disconnected as err:
+            stop.request("the board disconnecting")
+            writer.log(LOG_WARNING, f"port lost: {err}", "tiltlog", time.time_ns())
+            failure = err
+        except TiltlogError as err:
+            failure = err
+        finally:
+            if not isinstance(failure, Disconnected):
+                with contextlib.suppress(TiltlogError):
+                    link.send(link.commands.stop())
+            link.finish()
+            writer.close(link.decoder.stats)
+    if writer.samples_written == 0 and failure is not None:
+        path.unlink(missing_ok=True)  # nothing was recorded: leave no empty file behind
+        raise failure
+    stats = link.decoder.stats
+    result = RecordResult(
+        path=path,
+        samples=writer.samples_written,
+        duration_s=writer.duration_s,
+        stop_reason=stop.reason or "the end",
+        frames_lost=stats.frames_lost,
+        crc_errors=stats.crc_failures,
+        resets=stats.resets,
+    )
+    if isinstance(failure, Disconnected):
+        raise Disconnected(
+            f"The board disconnected after {result.duration_s:.1f} s; {path} is complete and "
+            f"holds all {result.samples} samples received. Check the cable and record again."
+        )
+    if failure is not None:
+        raise TiltlogError(f"{failure} {path} keeps the {result.samples} samples received.")
+    return result
+
+
+def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, keys) -> None:
+    next_flush = time.monotonic() + layout.FLUSH_INTERVAL_S
+    next_display = 0.0
+    last_samples, last_rate_t = 0, time.monotonic()
+    while stop.reason is None:
+        link.pump()
+        now = time.monotonic()
+        if options.duration_s is not None and writer.duration_s >= options.duration_s:
+            stop.request("the duration")
+        if keys is not None:
+            for label, angle in keys.markers():
+                writer.marker(label, angle, time.time_ns())
+                state.markers += 1
+            state.typed = keys.typed
+        if now >= next_flush:
+            rate = (writer.samples_written - last_samples) / max(now - last_rate_t, 1e-9)
+            last_samples, last_rate_t = writer.samples_written, now
+            state.rate_hz = rate
+            writer.link(link.decoder.stats, now - started, rate, time.time_ns())
+            writer.flush()
+            next_flush = now + layout.FLUSH_INTERVAL_S
+        if display is not None and now >= next_display:
+            _update_state(state, link, writer, now - started)
+            display.update(state)
+            next_display = now + 0.25
+
+
+def _update_state(state: LiveState, link: _Link, writer: RecordingWriter, elapsed: float) -> None:
+    stats = link.decoder.stats
+    state.elapsed_s = elapsed
+    state.device_s = writer.duration_s
+    state.samples = writer.samples_written
+    state.frames_ok = stats.frames_ok
+    state.frames_lost = stats.frames_lost
+    state.crc_errors = stats.crc_failures
+    state.resets = stats.resets
+    state.bytes_discarded = stats.bytes_discarded
+    state.angle_acc = writer.last_acc_angle
+    state.angle_board = writer.last_board_angle
+    state.file_size = writer.file_size
+    if link.text_seen:
+        state.last_text = link.text_seen[-1]
