@@ -62,22 +62,22 @@ class DeviceClock:
 
     def steps(self, t: np.ndarray) -> np.ndarray:
         """Unwrapped time_ns (int64) of clocked frames with these t_us (int64), in order."""
-        out = np.empty(len(t), dtype=np.int64)
-        if len(t) == 0:
+        n = len(t)
+        out = np.empty(n, dtype=np.int64)
+        if n == 0:
             return out
+        first = int(t[0])
         if self.last_t is None:
-            self._start_boot(int(t[0]))
-            prev = t[0]
-        else:
-            prev = self.last_t
-        delta = np.empty_like(t)
-        delta[0] = (int(t[0]) - prev) % self.period
-        if len(t) > 1:
-            delta[1:] = (t[1:] - t[:-1]) % self.period
-        us = np.cumsum(delta) + self._us
-        np.multiply(us, _NS_PER_US, out=out)
+            self._start_boot(first)
+        out[0] = self._us + (first - self.last_t) % self.period
+        if n > 1:
+            delta = t[1:] - t[:-1]
+            delta %= self.period
+            np.cumsum(delta, out=out[1:])
+            out[1:] += out[0]
+        self._us = int(out[-1])
+        out *= _NS_PER_US
         out += self._base_ns
-        self._us = int(us[-1])
         self.last_t = int(t[-1])
         self._last_ns = int(out[-1])
         return out

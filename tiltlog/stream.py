@@ -65,6 +65,10 @@ _SAMPLE_HEAD = bulk.SAMPLE_HEAD
 _RESIDUE = bulk.CRC_RESIDUE
 _SFS = bp.SAMPLE_FRAME_SIZE
 _SEQ_MOD = bp.SEQ_MODULO
+# Fast path block sizes, in SAMPLE frames: headers are checked _HEAD_BLOCK at a time (C-level
+# slices, cheap), CRCs _CRC_BLOCK at a time (so few are computed past a corrupt frame).
+_HEAD_BLOCK = 512
+_CRC_BLOCK = 48
 # Bytes that never occur in REPL text (BS, TAB, CR, ESC and Ctrl-D do; \n is the separator).
 _NOT_TEXT = re.compile(rb"[\x00-\x03\x05-\x07\x0a-\x0c\x0e-\x1a\x1c-\x1f\x7f]")
 _STATUS_KEYS = bp.STATUS_FIELDS[1:]  # t_us is a field of its own
@@ -304,10 +308,8 @@ class StreamDecoder:
         mv = memoryview(buf)
         n = len(buf)
         find = buf.find
-        startswith = buf.startswith
         out = self._out
         c = self._c
-        last_sample = n - _SFS
         pos = 0  # where to look for the next sync
         mark = 0  # first byte not yet given to a frame or to the text
         wait = -1  # start of a candidate frame still incomplete
@@ -315,13 +317,10 @@ class StreamDecoder:
             p = find(_SYNC, pos)
             if p < 0:
                 break
-            if startswith(_SAMPLE_HEAD, p):
-                # Fast path: a run of whole valid SAMPLE frames, copied out in one slice.
-                q = p
-                while q <= last_sample and startswith(_SAMPLE_HEAD, q):
-                    if crc32(mv[q + 2 : q + _SFS]) != _RESIDUE:
-                        break
-                    q += _SFS
+            if buf.startswith(_SAMPLE_HEAD, p):
+                # Fast path: a run of whole SAMPLE frames. The length of the run of SAMPLE
+                # headers comes from C-level strided slices; then one crc32 per frame.
+                q, bad = _sample_run(buf, mv, p, n)
                 if q > p:
                     if mark < p:
                         self._text(mv[mark:p])
@@ -330,6 +329,11 @@ class StreamDecoder:
                     out += mv[p:q]
                     c.bytes_frames += q - p
                     pos = mark = q
+                if bad:  # the frame at q has a SAMPLE header, is whole, and failed its CRC
+                    c.crc_failures += 1
+                    pos = q + 1
+                    continue
+                if q > p:
                     continue
             if p + 3 > n:
                 if not final:
@@ -421,7 +425,7 @@ class StreamDecoder:
         raw_events, self._raw = self._raw, []
         cols = bulk.decode_samples(frames)
         n = len(cols.seq)
-        seq = cols.seq.astype(np.int64)
+        seq = cols.seq
         t = cols.t_us.astype(np.int64)
         time_ns = np.empty(n, dtype=np.int64)
         boot = np.empty(n, dtype=np.int32)
@@ -453,7 +457,7 @@ class StreamDecoder:
             values = struct.unpack_from(bp.STATUS_FMT, payload)
             time_ns = np.empty(1, dtype=np.int64)
             boot = np.empty(1, dtype=np.int32)
-            one = np.array([seq], dtype=np.int64)
+            one = np.array([seq], dtype=np.uint16)
             self._clocked(one, np.array([values[0]], dtype=np.int64), 0, 1, time_ns, boot,
                           events, index)
             return Status(seq, values[0], int(time_ns[0]), int(boot[0]), *values[1:])
@@ -497,34 +501,41 @@ class StreamDecoder:
     def _clocked(self, seq, t, a, b, time_ns, boot, events, index0=None) -> None:
         """Sequence and clock of the clocked frames seq[a:b], t[a:b] (SAMPLE or STATUS).
 
-        Vectorised; split where a reset without HELLO shows (seq restarted near 0 while the
-        device clock stepped backwards). index0 is the event index for a single STATUS.
+        seq is uint16 (so np.diff wraps like the counter), t int64. Vectorised; split where a
+        reset without HELLO shows (seq restarted near 0 while the device clock stepped
+        backwards). index0 is the event index for a single STATUS.
         """
         clock = self._clock
+        c = self._c
         while a < b:
             s = seq[a:b]
-            prev = np.empty_like(s)
-            prev[1:] = s[:-1] + 1
-            prev[0] = s[0] if self._expected is None else self._expected
-            gap = (s - prev) % _SEQ_MOD
-            restart = clock.is_backwards(t[a:b]) & (s < RESTART_SEQ_WINDOW)
-            r = int(np.argmax(restart)) if restart.any() else b - a
+            r = b - a
+            if (clock.last_t is not None or r > 1) and int(s.min()) < RESTART_SEQ_WINDOW:
+                restart = clock.is_backwards(t[a:b]) & (s < RESTART_SEQ_WINDOW)
+                if restart.any():
+                    r = int(np.argmax(restart))
+            first = int(s[0])
             if r == 0:
                 # The first frame of a new boot whose HELLO was lost: frames 0 .. seq-1 of
                 # that boot are gone, not the distance from the old boot's sequence.
-                first = int(s[0])
+                gap = self._expected is not None and first != self._expected
                 self._new_boot("clock", first, a if index0 is None else index0, events)
-                if gap[0] and first:
-                    self._c.seq_gaps += 1
-                    self._c.frames_lost += first
+                if gap and first:
+                    c.seq_gaps += 1
+                    c.frames_lost += first
                 self._expected = first
                 continue
             end = a + r
-            g = gap[:r]
-            gaps = int(np.count_nonzero(g))
-            if gaps:
-                self._c.seq_gaps += gaps
-                self._c.frames_lost += int(g.sum())
+            if self._expected is not None and first != self._expected:
+                c.seq_gaps += 1
+                c.frames_lost += (first - self._expected) % _SEQ_MOD
+            if r > 1:
+                step = s[1:r] - s[: r - 1]  # uint16: 65535 -> 0 is a step of 1
+                jumps = step != 1
+                if jumps.any():
+                    lost = step[jumps] - np.uint16(1)
+                    c.seq_gaps += len(lost)
+                    c.frames_lost += int(lost.sum(dtype=np.int64))
             self._expected = (int(s[r - 1]) + 1) % _SEQ_MOD
             self._seen_frame = True
             time_ns[a:end] = clock.steps(t[a:end])
@@ -538,6 +549,31 @@ class StreamDecoder:
             f"boot={s.boot}, buffered={self.buffered_bytes})"
         )
 
+
+def _sample_run(buf: bytes | bytearray, mv: memoryview, p: int, n: int) -> tuple[int, bool]:
+    """End of the run of valid SAMPLE frames from p, and whether the frame there failed its CRC.
+
+    buf[p] starts a SAMPLE header. Strided slices pick the four header bytes of every whole
+    32-byte slot (up to _HEAD_BLOCK of them), lstrip() counts how many in a row are right;
+    then list comprehensions check their CRCs, _CRC_BLOCK at a time so that few CRCs are
+    computed past a corrupt frame (crc32 of LEN..CRC equals the residue when the CRC matches).
+    """
+    k = min((n - p) // _SFS, _HEAD_BLOCK)
+    end = p + k * _SFS
+    for offset in range(4):
+        column = buf[p + offset : end : _SFS]
+        k = min(k, len(column) - len(column.lstrip(_SAMPLE_HEAD[offset : offset + 1])))
+    end = p + k * _SFS
+    q = p
+    while q < end:
+        stop = min(q + _CRC_BLOCK * _SFS, end)
+        residues = [crc32(mv[o : o + _SFS - 2]) for o in range(q + 2, stop, _SFS)]
+        if residues.count(_RESIDUE) != len(residues):
+            for i, residue in enumerate(residues):
+                if residue != _RESIDUE:
+                    return q + i * _SFS, True
+        q = stop
+    return end, False
 
 def decode_all(data: bytes | bytearray | memoryview) -> Batch:
     """Decode a whole capture at once (feed + finish), e.g. for tests and tools."""
