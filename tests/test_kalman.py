@@ -2,13 +2,17 @@
 
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.filters import complementary_filter
 from tiltlog.kalman import (
     KalmanConfig,
     board_acc_angle,
@@ -181,3 +185,59 @@ def test_importing_the_module_does_not_import_numba():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=repo
     )
     assert out.stdout.strip() == "False"
+
+
+def test_output_buffer_is_written_in_place_and_checked():
+    acc, rate, dt, _ = tilt_recording(n=400)
+    configs = [KalmanConfig(), KalmanConfig(r_measure=0.3)]
+    buffer = np.full((400, 2), np.nan)
+    run = kalman_filter(acc, rate, dt, configs, out=buffer)
+    assert np.shares_memory(run.angle, buffer) and not np.isnan(buffer).any()
+    np.testing.assert_array_equal(run.angle, kalman_filter(acc, rate, dt, configs).angle)
+    with pytest.raises(ConfigError, match="C-contiguous float64"):
+        kalman_filter(acc, rate, dt, configs, out=np.empty((2, 400)))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    parameters=st.lists(
+        st.tuples(*(st.floats(1e-5, 1.0) for _ in range(3))), min_size=1, max_size=6
+    ),
+    precision=st.sampled_from(["float64", "float32"]),
+)
+def test_any_sweep_equals_its_single_runs_and_the_numpy_path(parameters, precision):
+    acc, rate, dt, _ = tilt_recording(n=200, seed=7)
+    configs = [KalmanConfig(q_angle=a, q_bias=b, r_measure=r) for a, b, r in parameters]
+    sweep = kalman_filter(acc, rate, dt, configs, precision=precision)
+    fallback = kalman_filter(acc, rate, dt, configs, precision=precision, backend="numpy")
+    np.testing.assert_array_equal(sweep.angle, fallback.angle)
+    for row, config in enumerate(configs):
+        single = kalman_filter(acc, rate, dt, config, precision=precision)
+        np.testing.assert_array_equal(sweep.angle[row], single.angle[0])
+
+
+def test_without_numba_auto_falls_back_to_numpy_with_the_same_answer():
+    code = (
+        "import sys; sys.modules['numba'] = None\n"  # makes `import numba` raise ImportError
+        "import numpy as np\n"
+        "from tiltlog.kalman import kalman_filter, numba_available\n"
+        "from tiltlog.filters import complementary_filter\n"
+        "rng = np.random.default_rng(0)\n"
+        "acc, rate = rng.normal(0, 1, 300), rng.normal(0, 1, 300)\n"
+        "run = kalman_filter(acc, rate, 0.01)\n"
+        "comp = complementary_filter(acc, rate, 0.01)\n"
+        "print(numba_available(), run.backend)\n"
+        "np.save(sys.argv[1], np.stack([run.angle[0], comp]))\n"
+    )
+    repo = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as folder:
+        saved = Path(folder) / "angles.npy"
+        out = subprocess.run([sys.executable, "-c", code, str(saved)], capture_output=True,
+                             text=True, check=True, cwd=repo)  # fmt: skip
+        assert out.stdout.split() == ["False", "numpy"]
+        angles = np.load(saved)
+    rng = np.random.default_rng(0)
+    acc, rate = rng.normal(0, 1, 300), rng.normal(0, 1, 300)
+    with_numba = kalman_filter(acc, rate, 0.01, backend="numba")
+    np.testing.assert_array_equal(angles[0], with_numba.angle[0])
+    np.testing.assert_allclose(angles[1], complementary_filter(acc, rate, 0.01), atol=1e-12)

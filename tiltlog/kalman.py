@@ -109,8 +109,14 @@ def kalman_filter(
     unwrap_output: bool = False,
     keep_history: bool = False,
     backend: Backend = "auto",
+    out: np.ndarray | None = None,
 ) -> KalmanResult:
-    """Run one configuration, or sweep many in one pass, over the same samples."""
+    """Run one configuration, or sweep many in one pass, over the same samples.
+
+    ``out`` is an optional float64 C-contiguous (n_samples, n_configs) buffer to write the angles
+    into, for repeated sweeps over one recording; the result's ``angle`` is then a view of it.
+    Writing a fresh output costs about as much as the filter itself on a slow-memory machine.
+    """
     configs = (configs,) if isinstance(configs, KalmanConfig) else tuple(configs)
     if not configs:
         raise ConfigError("A Kalman sweep needs at least one configuration.")
@@ -124,7 +130,7 @@ def kalman_filter(
     q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
     r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
     state = _initial_state(acc[0], n_cfg, dtype, wrap_innovation)
-    out_angle = np.empty((n, n_cfg), dtype=np.float64)
+    out_angle = _output_buffer(out, (n, n_cfg))
     history_rows = n if keep_history else 1  # one scratch row: see _kalman_loop
     out_bias = np.zeros((history_rows, n_cfg), dtype=np.float64)
     out_gain = np.zeros((history_rows, n_cfg), dtype=np.float64)
@@ -244,6 +250,17 @@ def _checked_inputs(
     if not np.all(np.isfinite(steps[1:]) & (steps[1:] > 0)):
         raise TiltlogError("Every time step dt after the first must be a positive finite number.")
     return acc, rate, steps
+
+
+def _output_buffer(out: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    if out is None:
+        return np.empty(shape, dtype=np.float64)
+    if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ConfigError(
+            f"The output buffer must be a C-contiguous float64 array of shape {shape} "
+            f"(samples, configurations), not {out.dtype} {out.shape}."
+        )
+    return out
 
 
 def _initial_state(first_angle, n_cfg: int, dtype: type, wrap_innovation: bool) -> list:
