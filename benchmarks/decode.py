@@ -26,14 +26,24 @@ from tiltlog.stream import StreamDecoder  # noqa: E402
 
 N_FRAMES = 200_000
 CORRUPT_FRACTION = 0.01
-CHUNKS = (4096, 65536)  # bytes per feed(): a serial read, and a big backlog
-REPEATS = 3
+CHUNKS = (4096, 16384, 65536)  # bytes per feed(): serial reads of growing backlog
+REPEATS = 5
 
 
 def best_rate(fn, n_frames: int) -> float:
     """Frames per second of the fastest of REPEATS runs (the least disturbed one)."""
     best = min(_timed(fn) for _ in range(REPEATS))
     return n_frames / best
+
+
+def ratio_to_bare(fn, buf: bytes, n_frames: int) -> tuple[float, float]:
+    """(frames/s of fn, that / frames/s of the bare loop), runs interleaved with the bare
+    loop's so that a busy machine slows both alike; best of REPEATS each."""
+    fn_best = bare_best = float("inf")
+    for _ in range(REPEATS):
+        bare_best = min(bare_best, _timed(lambda: bare_loop(buf)))
+        fn_best = min(fn_best, _timed(fn))
+    return n_frames / fn_best, bare_best / fn_best
 
 
 def _timed(fn) -> float:
@@ -88,23 +98,21 @@ def main() -> None:
     bare = best_rate(lambda: bare_loop(clean), N_FRAMES)
     print(f"bare loop (unpack_from + crc32 per frame): {bare / 1e6:6.3f} M frames/s")
     for chunk in CHUNKS:
-        rate = best_rate(lambda c=chunk: incremental(clean, c), N_FRAMES)
+        rate, ratio = ratio_to_bare(lambda c=chunk: incremental(clean, c), clean, N_FRAMES)
         print(f"incremental, clean, {chunk:5d}-byte feeds: {rate / 1e6:6.3f} M frames/s"
-              f"  = {rate / bare:5.2f}x bare (target >= 0.5x)")  # fmt: skip
+              f"  = {ratio:5.2f}x bare (target >= 0.5x)")  # fmt: skip
     for chunk in CHUNKS:
-        rate = best_rate(lambda c=chunk: incremental(damaged, c), N_FRAMES)
+        rate, ratio = ratio_to_bare(lambda c=chunk: incremental(damaged, c), clean, N_FRAMES)
         print(f"incremental, {CORRUPT_FRACTION:.0%} corrupted, {chunk:5d}-byte feeds: "
-              f"{rate / 1e6:6.3f} M frames/s  = {rate / bare:5.2f}x bare")  # fmt: skip
+              f"{rate / 1e6:6.3f} M frames/s  = {ratio:5.2f}x bare")  # fmt: skip
 
-    rate = best_rate(lambda: bulk.decode_samples(clean), N_FRAMES)
-    print(f"bulk decode_samples (validated frames): {rate / 1e6:8.3f} M frames/s"
-          f"  = {rate / bare:6.1f}x bare (target >= 10x)")  # fmt: skip
-    rate = best_rate(lambda: bulk.check_structure(clean), N_FRAMES)
-    print(f"bulk check_structure (sync/len/type):   {rate / 1e6:8.3f} M frames/s"
-          f"  = {rate / bare:6.1f}x bare")  # fmt: skip
-    rate = best_rate(lambda: bulk.validate(clean), N_FRAMES)
-    print(f"bulk validate (structure + crc32 each): {rate / 1e6:8.3f} M frames/s"
-          f"  = {rate / bare:6.1f}x bare")  # fmt: skip
+    for label, fn, note in (
+        ("bulk decode_samples (validated frames)", bulk.decode_samples, " (target >= 10x)"),
+        ("bulk check_structure (sync/len/type)  ", bulk.check_structure, ""),
+        ("bulk validate (structure + crc32 each)", bulk.validate, ""),
+    ):
+        rate, ratio = ratio_to_bare(lambda f=fn: f(clean), clean, N_FRAMES)
+        print(f"{label}: {rate / 1e6:8.3f} M frames/s  = {ratio:6.1f}x bare{note}")
 
     enc = bp.Encoder()
     raw = bytes(14)

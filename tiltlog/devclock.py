@@ -73,7 +73,7 @@ class DeviceClock:
         if n > 1:
             delta = t[1:] - t[:-1]
             delta %= self.period
-            np.cumsum(delta, out=out[1:])
+            delta.cumsum(out=out[1:])
             out[1:] += out[0]
         self._us = int(out[-1])
         out *= _NS_PER_US
