@@ -131,9 +131,13 @@ def firmware_install(
     dry_run: Annotated[bool, typer.Option(help="Print the mpremote commands only.")] = False,
 ) -> None:
     """Copy the tiltlog firmware onto a MicroPython board with mpremote."""
-    from tiltlog.firmware_install import install_firmware
+    from tiltlog.firmware_install import install, planned_command
 
-    install_firmware(port, dry_run=dry_run, echo=typer.echo)
+    if dry_run:
+        typer.echo(planned_command(port))
+        return
+    copied = install(port)
+    typer.echo(f"Copied {', '.join(copied)} to {port}; the board restarts into tiltlog.")
 
 
 def main() -> None:

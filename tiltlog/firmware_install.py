@@ -17,7 +17,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from tiltlog.errors import TiltlogError
-from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import firmware_dir
 
 # What the board needs, in the order it is copied; main.py last, so a board reset half-way
@@ -63,12 +62,17 @@ def install_command(
 
 
 def exit_frame() -> bytes:
-    """A CMD_EXIT frame whose bytes do not contain 03 03 (the loop's other way out)."""
-    enc = bp.Encoder()
-    while True:
-        frame = bytes(enc.command(bp.CMD_EXIT))
-        if b"\x03\x03" not in frame:
-            return frame
+    """A CMD_EXIT frame (never containing 03 03, the loop's other way out)."""
+    from tiltlog.commands import CommandEncoder
+
+    return CommandEncoder().exit_to_repl()[1]
+
+
+def planned_command(port: str, *, source: Path | None = None) -> str:
+    """The mpremote command install() would run, for --dry-run."""
+    import shlex
+
+    return shlex.join(install_command(port, firmware_files(source), find_mpremote()))
 
 
 def release_board(port: str, *, settle_s: float = 0.3) -> bool:
