@@ -472,3 +472,44 @@ def test_get_info_hello_is_not_a_reset():
     dec, batch = feed_chunked(data, [])
     assert dec.stats.resets == 0 and dec.hello["sample_rate_hz"] == 200
     assert batch.samples.time_ns.tolist() == [1000, 2000, 3000, 4000]
+
+
+# ------------------------------------------------------------ through a real serial device node
+
+
+def test_recorder_loop_over_a_pty():
+    """The module docstring's loop, reading a pty through pyserial while a writer feeds it."""
+    import os
+    import threading
+    import time
+
+    import serial
+
+    enc = bp.Encoder()
+    data = b"MicroPython v1.23.0 on 2024-06-02; Raspberry Pi Pico\r\n>>> "
+    data += bytes(enc.hello(hello_info()))
+    for k in range(3000):
+        data += bytes(enc.sample(k * 1000, bytes(range(k % 200, k % 200 + 14)), k / 10))
+        if k % 1000 == 999:
+            data += bytes(enc.status(status_values(k * 1000, k + 1))) + b"tick\r\n"
+    master, slave = os.openpty()
+    port = serial.Serial(os.ttyname(slave), timeout=0.05)
+    try:
+        writer = threading.Thread(target=lambda: [os.write(master, data[o : o + 700])
+                                                  for o in range(0, len(data), 700)])  # fmt: skip
+        writer.start()
+        dec, batches, deadline = StreamDecoder(), [], time.monotonic() + 20
+        while dec.stats.bytes_in < len(data) and time.monotonic() < deadline:
+            batches.append(dec.feed(port.read(port.in_waiting or 1), now_ns=time.monotonic_ns()))
+        batches.append(dec.finish())
+        writer.join()
+    finally:
+        port.close()
+        os.close(master)
+        os.close(slave)
+    batch = merge_batches(batches)
+    assert len(batch.samples) == 3000 and dec.stats.crc_failures == 0
+    assert batch.samples.frames == decode_all(data).samples.frames
+    texts = [r.text for _, r in batch.events if isinstance(r, TextLine)]
+    assert texts == ["MicroPython v1.23.0 on 2024-06-02; Raspberry Pi Pico", ">>> "] + ["tick"] * 3
+    assert [i for i, r in batch.events if isinstance(r, Status)] == [1000, 2000, 3000]

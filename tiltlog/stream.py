@@ -11,18 +11,33 @@ Feed it whatever the port returned; each ``feed()`` returns a ``Batch``:
   (a CRC-valid frame of unknown type or with a payload too short for its type);
 * ``batch.stats`` — a ``LinkStats`` snapshot of the running counters.
 
+A recorder's loop::
+
+    dec = StreamDecoder()
+    while running:
+        batch = dec.feed(port.read(port.in_waiting or 1), now_ns=time.monotonic_ns())
+        s = batch.samples                       # s.time_ns, s.raw[:, 0], s.angle, s.boot ...
+        write_samples(s)                        # whole columns at once
+        for index, rec in batch.events:         # index: samples of this batch before rec
+            if isinstance(rec, TextLine):
+                write_log(rec.text)
+            elif isinstance(rec, Reset):
+                note_reset(rec.boot, host_ns=time.monotonic_ns())
+    final = dec.finish()                        # then handle it like any batch
+
 Framing (docs/protocol.md): find ``A5 5A`` with ``bytes.find``, wait for the whole frame
 (at most bp.MAX_FRAME bytes, so a corrupt LEN can never make us buffer more), check the CRC.
 On a CRC failure the search restarts at the byte after the rejected ``A5``, so a valid frame
-that begins inside a corrupt one is never skipped. Runs of SAMPLE frames take a fast path: a
-header compare and one crc32 per frame, the frames copied to the batch in one slice.
+that begins inside a corrupt one is never skipped. Runs of SAMPLE frames take a fast path:
+header bytes checked with strided slices, one crc32 per frame, frames copied out in one slice.
 
-Text: bytes outside valid frames are split at ``\\n`` (a trailing ``\\r`` dropped). A valid
-frame ends a pending partial line, so do a gap of ``line_timeout_ns`` between feeds (when the
-caller passes ``now_ns``) and a line reaching ``max_line`` bytes. A line is kept as a
-``TextLine`` if it is valid UTF-8 without control bytes other than BS, TAB, CR, ESC and
-Ctrl-D (raw REPL); otherwise its bytes are counted as discarded garbage. A line that shares
-bytes with a corrupt frame is therefore usually discarded whole.
+Text: bytes outside valid frames are split at ``\n`` (a trailing ``\r`` dropped). A partial
+line is ended by a valid frame, by a gap of ``line_timeout_ns`` between the ``now_ns`` of two
+calls (pass ``now_ns`` to get this; ``poll()`` when the port had nothing), by reaching
+``max_line`` bytes, and by ``finish()``. A line is kept as a ``TextLine`` if it is valid
+UTF-8 without control bytes other than BS, TAB, CR, ESC and Ctrl-D (raw REPL); otherwise its
+bytes are counted as discarded garbage. A line that shares bytes with a corrupt frame is
+therefore usually discarded whole.
 
 Sequence: every frame but TRUTH advances the board's u16 seq; a jump counts one gap and
 ``(seq - expected) mod 65536`` frames lost.
@@ -30,12 +45,15 @@ Sequence: every frame but TRUTH advances the board's u16 seq; a jump counts one 
 Boots and device time (tiltlog.devclock): a board reset shows as a HELLO with seq 0 (unless
 that seq was exactly the one expected: a HELLO answering CMD_GET_INFO at the wrap), or, when
 that HELLO was lost, as a SAMPLE/STATUS whose seq is below ``RESTART_SEQ_WINDOW`` while the
-device clock stepped backwards (ticks_diff < 0). Each reset emits a ``Reset`` event, bumps
-``boot`` and restarts the clock unwrap; the unwrapped ``time_ns`` keeps increasing across
-boots (the new boot starts after the previous boot's last time by its own first t_us), so a
-recording can use ``time_ns`` as one monotonic axis and ``boot`` to tell stretches apart; to
-map onto wall-clock time, pair ``Reset`` events with the host time of the batch they came in.
-The first HELLO of a decoder that has seen no frame yet starts boot 0 and is not a reset.
+device clock stepped backwards (ticks_diff < 0); the frames of the new boot before it
+(0 .. seq-1) count as lost. Each reset emits a ``Reset`` event, bumps ``boot`` and restarts
+the clock unwrap; the unwrapped ``time_ns`` keeps increasing across boots (the new boot
+starts after the previous boot's last time by its own first t_us), so a recording can use
+``time_ns`` as one monotonic axis and ``boot`` to tell stretches apart; to map onto
+wall-clock time, pair ``Reset`` events with the host time of the batch they came in. The
+first HELLO of a decoder that has seen no frame yet starts boot 0 and is not a reset. Not
+detectable: a reset whose HELLO was lost and whose clock happens to look forward (the old
+boot ran close to a ticks wrap); it shows as a sequence gap.
 
 ``feed()`` never raises on any input. ``finish()`` ends the stream: bytes still waiting to
 complete a frame are re-examined as if no more will come.
