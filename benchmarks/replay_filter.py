@@ -82,7 +82,7 @@ def main() -> None:
                 label = f"{backend} {precision}"
                 print(f"{count:>7} {label:<16} {ns:>17.2f} {baseline / ns:>14.0f}x")
             if "numba" in backends:  # the same sweep writing into one reused output buffer
-                buffer = np.empty((n, count))
+                buffer = np.empty((n, count), dtype=precision)
                 seconds = best_seconds(
                     lambda p=precision, c=configs, o=buffer: kalman_filter(
                         acc, rate, dt, c, precision=p, out=o

@@ -88,8 +88,10 @@ class KalmanResult:
     """Output of one pass; arrays are shaped (n_configs, n_samples)."""
 
     configs: tuple[KalmanConfig, ...]
-    angle: np.ndarray  # degrees, float64; wrapped into [-180, 180) unless unwrapped was asked
-    bias: np.ndarray | None  # °/s per sample, when keep_history
+    # degrees, wrapped into [-180, 180) unless unwrapped was asked; float64, except float32 in
+    # float32 precision when wrapped (then it is exactly the board's value)
+    angle: np.ndarray
+    bias: np.ndarray | None  # °/s per sample, when keep_history (in the state's precision)
     gain: np.ndarray | None  # K0 per sample (0 at sample 0), when keep_history
     final_bias: np.ndarray  # (n_configs,) °/s: the bias estimate after the last sample
     final_p00: np.ndarray  # (n_configs,) angle variance after the last sample
@@ -113,8 +115,9 @@ def kalman_filter(
 ) -> KalmanResult:
     """Run one configuration, or sweep many in one pass, over the same samples.
 
-    ``out`` is an optional float64 C-contiguous (n_samples, n_configs) buffer to write the angles
-    into, for repeated sweeps over one recording; the result's ``angle`` is then a view of it.
+    ``out`` is an optional C-contiguous (n_samples, n_configs) buffer to write the angles into,
+    for repeated sweeps over one recording (float64, or float32 where the result is float32:
+    see KalmanResult.angle); the result's ``angle`` is then a view of it.
     Writing a fresh output costs about as much as the filter itself on a slow-memory machine.
     """
     configs = (configs,) if isinstance(configs, KalmanConfig) else tuple(configs)
@@ -130,16 +133,20 @@ def kalman_filter(
     q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
     r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
     state = _initial_state(acc[0], n_cfg, dtype, wrap_innovation)
-    out_angle = _output_buffer(out, (n, n_cfg))
-    history_rows = n if keep_history else 1  # one scratch row: see _kalman_loop
-    out_bias = np.zeros((history_rows, n_cfg), dtype=np.float64)
-    out_gain = np.zeros((history_rows, n_cfg), dtype=np.float64)
-    # Options as numbers keep the compiled loop branch-free (see _kalman_loop).
+    # float32 results stay float32 (the board's values, half the bytes to write) unless they
+    # need more: an unwrapped angle adds whole turns, and the library-exact path wraps after.
+    exact_in_state_dtype = precision == "float32" and wrap_innovation and not unwrap_output
+    out_angle = _output_buffer(out, (n, n_cfg), np.float32 if exact_in_state_dtype else np.float64)
+    history_rows = n if keep_history else 0
+    out_bias = np.zeros((history_rows, n_cfg), dtype=dtype)
+    out_gain = np.zeros((history_rows, n_cfg), dtype=dtype)
+    # Options as numbers keep the compiled loop branch-free (see _make_kalman_loop).
     half = dtype(180.0) if wrap_innovation else dtype(np.inf)
     full = dtype(360.0)
     turn_scale = 360.0 if unwrap_output else 0.0
 
-    loop, used = _select_loop(backend)
+    loop, used = _select_loop(backend, track_turns=wrap_innovation and unwrap_output,
+                              keep_history=keep_history)  # fmt: skip
     loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full, turn_scale,
          out_angle, out_bias, out_gain, *state)
 
@@ -168,7 +175,7 @@ def kalman_reference(
     precision: Precision = "float64",
     wrap_innovation: bool = True,
 ) -> tuple[list[float], list[float]]:
-    """The same filter as a plain scalar Python loop: (angle, bias) lists, angle wrapped.
+    """The same filter as a plain scalar Python loop: (angle, bias) lists, as the state holds them.
 
     It is the readable statement of the model that the fast paths are tested against, and the
     pure-Python baseline the benchmark compares them with. In float32 every value is a numpy
@@ -252,13 +259,13 @@ def _checked_inputs(
     return acc, rate, steps
 
 
-def _output_buffer(out: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+def _output_buffer(out: np.ndarray | None, shape: tuple[int, int], dtype: type) -> np.ndarray:
     if out is None:
-        return np.empty(shape, dtype=np.float64)
-    if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        return np.empty(shape, dtype=dtype)
+    if out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous:
         raise ConfigError(
-            f"The output buffer must be a C-contiguous float64 array of shape {shape} "
-            f"(samples, configurations), not {out.dtype} {out.shape}."
+            f"The output buffer must be a C-contiguous {np.dtype(dtype).name} array of shape "
+            f"{shape} (samples, configurations), not {out.dtype} {out.shape}."
         )
     return out
 
@@ -277,63 +284,69 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return angle - 360.0 * np.floor((angle + 180.0) / 360.0)  # np.mod is ~5x slower
 
 
-def _kalman_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
-                 out_angle, out_bias, out_gain,
-                 angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
-    """Scalar loops, samples outside and configurations inside; compiled by numba.
+def _make_kalman_loop(track_turns: bool, keep_history: bool):
+    """The scalar loops, samples outside and configurations inside, for numba to compile.
 
-    Branch-free so the configuration loop vectorises: the wraps are selects, and the options
-    arrive as numbers (half = +inf disables wrapping, turn_scale = 0 keeps the output wrapped).
-    Without history, bias and gain go to a one-row scratch (row 0 every time): a zero-size
-    array instead defeats LLVM's overlap check and the loop falls back to scalar code (4x slower).
+    The two flags are closure constants, so numba compiles (and caches) one lean variant per
+    combination: a store the variant does not need (turns, bias, gain) costs up to 30 %, and a
+    run-time branch around it stops the configuration loop from vectorising at all. The wraps
+    are selects; half = +inf disables them.
     """
-    n_cfg = q_angle.shape[0]
-    history_step = 1 if out_bias.shape[0] > 1 else 0
-    for c in range(n_cfg):
-        out_angle[0, c] = angle[c]
-    for i in range(1, acc.shape[0]):
-        new_angle = acc[i]
-        new_rate = rate[i]
-        step = dt[i]
-        row = i * history_step
+
+    def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
+             out_angle, out_bias, out_gain,
+             angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
+        n_cfg = q_angle.shape[0]
         for c in range(n_cfg):
-            b = bias[c]
-            a = angle[c] + step * (new_rate - b)
-            q00 = p00[c]
-            q01 = p01[c]
-            q10 = p10[c]
-            q11 = p11[c]
-            q00 += step * (step * q11 - q01 - q10 + q_angle[c])
-            q01 -= step * q11
-            q10 -= step * q11
-            q11 += q_bias[c] * step
-            s = q00 + r_measure[c]
-            k0 = q00 / s
-            k1 = q10 / s
-            y = new_angle - a
-            y = y - full if y >= half else (y + full if y < -half else y)
-            a += k0 * y
-            b += k1 * y
-            p00[c] = q00 - k0 * q00
-            p01[c] = q01 - k0 * q01
-            p10[c] = q10 - k1 * q00
-            p11[c] = q11 - k1 * q01
-            up = a >= half
-            down = a < -half
-            a = a - full if up else (a + full if down else a)
-            turns[c] += (1.0 if up else 0.0) - (1.0 if down else 0.0)
-            angle[c] = a
-            bias[c] = b
-            out_angle[i, c] = a + turn_scale * turns[c]
-            out_bias[row, c] = b
-            out_gain[row, c] = k0
+            out_angle[0, c] = angle[c]
+        for i in range(1, acc.shape[0]):
+            new_angle = acc[i]
+            new_rate = rate[i]
+            step = dt[i]
+            for c in range(n_cfg):
+                b = bias[c]
+                a = angle[c] + step * (new_rate - b)
+                q00 = p00[c]
+                q01 = p01[c]
+                q10 = p10[c]
+                q11 = p11[c]
+                q00 += step * (step * q11 - q01 - q10 + q_angle[c])
+                q01 -= step * q11
+                q10 -= step * q11
+                q11 += q_bias[c] * step
+                s = q00 + r_measure[c]
+                k0 = q00 / s
+                k1 = q10 / s
+                y = new_angle - a
+                y = y - full if y >= half else (y + full if y < -half else y)
+                a += k0 * y
+                b += k1 * y
+                p00[c] = q00 - k0 * q00
+                p01[c] = q01 - k0 * q01
+                p10[c] = q10 - k1 * q00
+                p11[c] = q11 - k1 * q01
+                up = a >= half
+                down = a < -half
+                a = a - full if up else (a + full if down else a)
+                angle[c] = a
+                bias[c] = b
+                if track_turns:
+                    turns[c] += (1.0 if up else 0.0) - (1.0 if down else 0.0)
+                    out_angle[i, c] = a + turn_scale * turns[c]
+                else:
+                    out_angle[i, c] = a
+                if keep_history:
+                    out_bias[i, c] = b
+                    out_gain[i, c] = k0
+
+    return loop
 
 
 def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
                 out_angle, out_bias, out_gain,
                 angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
     """The same steps with numpy arrays over configurations; the fallback without numba."""
-    keep_history = out_bias.shape[0] > 1
+    keep_history = out_bias.shape[0] > 0
     out_angle[0] = angle
     a, b = angle.copy(), bias.copy()
     q00, q01, q10, q11 = p00.copy(), p01.copy(), p10.copy(), p11.copy()
@@ -364,7 +377,7 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scal
     p00[:], p01[:], p10[:], p11[:] = q00, q01, q10, q11
 
 
-_compiled_loop = None
+_compiled_loops: dict[tuple[bool, bool], object] = {}
 
 
 def numba_available() -> bool:
@@ -376,16 +389,18 @@ def numba_available() -> bool:
     return True
 
 
-def _select_loop(backend: Backend):
-    global _compiled_loop
+def _select_loop(backend: Backend, *, track_turns: bool, keep_history: bool):
     if backend not in ("auto", "numba", "numpy"):
         raise ConfigError(f"The Kalman backend must be auto, numba or numpy, not {backend!r}.")
     if backend == "numpy" or (backend == "auto" and not numba_available()):
         return _numpy_loop, "numpy"
     if not numba_available():
         raise ConfigError("The numba backend was asked for but numba is not installed.")
-    if _compiled_loop is None:
+    key = (track_turns, keep_history)
+    if key not in _compiled_loops:
         import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
 
-        _compiled_loop = numba.njit(cache=True, error_model="numpy", nogil=True)(_kalman_loop)
-    return _compiled_loop, "numba"
+        _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(
+            _make_kalman_loop(track_turns, keep_history)
+        )
+    return _compiled_loops[key], "numba"
