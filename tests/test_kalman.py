@@ -110,6 +110,7 @@ def test_float32_differs_from_float64_by_a_small_documented_amount():
     acc, rate, dt, _ = tilt_recording(n=12000, seed=4)
     f64 = kalman_filter(acc, rate, dt).angle[0]
     f32 = kalman_filter(acc, rate, dt, precision="float32").angle[0]
+    assert f32.dtype == np.float32  # exactly the board's values, not widened
     difference = np.abs(f64 - f32)
     assert 0 < difference.max() < 2e-3  # degrees: float32 rounding, far below the 0.06° noise
     assert np.sqrt(np.mean(difference**2)) < 5e-4
