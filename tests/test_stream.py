@@ -239,8 +239,8 @@ def streams(draw):
         at = draw(st.integers(0, len(frame) - 1))
         if corruption == "flip":
             data[at] ^= 1 << draw(st.integers(0, 7))
-        elif corruption == "drop":
-            del data[at]
+        elif corruption == "drop":  # not the first A5: after a cut "A5" that would rebuild it
+            del data[max(1, at)]
         elif corruption == "insert":  # inside the frame: before its sync it would be garbage
             data.insert(max(1, at), draw(st.integers(0, 255)))
         else:
@@ -250,7 +250,9 @@ def streams(draw):
         if counted:
             sent += 1
             lost_since_intact += 1
-    return b"".join(parts), expected, {"intact": intact, "lost_between": lost_between}
+    counts = {"sent": sent, "intact": intact, "lost_between": lost_between,
+              "unseen": sent - intact - lost_between}  # before the first / after the last
+    return b"".join(parts), expected, counts
 
 
 def is_subsequence(want, got) -> bool:
@@ -278,6 +280,8 @@ def test_uncorrupted_frames_and_text_come_out_exactly(stream, cuts):
     assert s.frames_ok == len(frames)
     # frames lost to corruption between two received frames are exactly the sequence gaps
     assert s.frames_lost == counts["lost_between"]
+    truths = s.frames_by_type.get(bp.TRUTH, 0)
+    assert s.frames_ok - truths + s.frames_lost + counts["unseen"] == counts["sent"]
     assert s.resets == 0
     assert np.all(np.diff(batch.samples.time_ns) > 0)
 
