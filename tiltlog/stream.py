@@ -86,7 +86,7 @@ _SEQ_MOD = bp.SEQ_MODULO
 # Fast path block sizes, in SAMPLE frames: headers are checked _HEAD_BLOCK at a time (C-level
 # slices, cheap), CRCs _CRC_BLOCK at a time (so few are computed past a corrupt frame).
 _HEAD_BLOCK = 512
-_CRC_BLOCK = 48
+_CRC_BLOCK = 24
 # Bytes that never occur in REPL text (BS, TAB, CR, ESC and Ctrl-D do; \n is the separator).
 _NOT_TEXT = re.compile(rb"[\x00-\x03\x05-\x07\x0a-\x0c\x0e-\x1a\x1c-\x1f\x7f]")
 _STATUS_KEYS = bp.STATUS_FIELDS[1:]  # t_us is a field of its own
