@@ -41,7 +41,7 @@ STATUS = const(0x03)
 ACK = const(0x04)
 ERROR = const(0x05)
 LOG = const(0x06)
-TRUTH = const(0x10)  # reserved for the simulator: ground truth of the sample before it
+TRUTH = const(0x10)  # reserved for the simulator: ground truth of the SAMPLE with its seq
 
 # ---- frame types, host -> board (commands; each answered by ACK or ERROR) ----
 CMD_START = const(0x81)  # start streaming SAMPLE frames
