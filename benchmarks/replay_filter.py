@@ -5,7 +5,9 @@ Run: .venv/bin/python benchmarks/replay_filter.py [--samples N] [--repeats R]
 The workload is the study's long experiment (2 min at 100 Hz, jittery device dt), replayed with
 1 and with 100 configurations. Every path runs the same model in the same process: the numba
 loop, the numpy fallback (vectorised over configurations), and kalman_reference, the plain
-scalar Python loop, as the baseline. The fast paths are timed as best of R after a warm-up (so
+scalar Python loop, as the baseline. "f64" writes the wrapped float64 angle (the default),
+"out=" the same into a reused buffer, "unwrap" the continuous angle, "f32 board" the float32
+state exactly as the board computes it. The fast paths are timed as best of R after a warm-up (so
 numba's compile or cache load is reported apart), the full call including the output array.
 Target: ≤ 2 ns per sample-configuration at 100 configurations.
 """
@@ -65,33 +67,32 @@ def main() -> None:
           f"{time.perf_counter() - start:.2f} s")  # fmt: skip
     print(f"{n} samples per configuration, best of {args.repeats}\n")
     print(f"{'configs':>7} {'path':<16} {'ns/sample-config':>17} {'vs pure Python':>15}")
+    # (label, backend, precision, unwrap_output, reuse an output buffer)
+    paths = [
+        ("numba f64", "numba", "float64", False, False),
+        ("numba f64 out=", "numba", "float64", False, True),
+        ("numba f64 unwrap", "numba", "float64", True, False),
+        ("numba f32 board", "numba", "float32", True, False),
+        ("numpy f64", "numpy", "float64", False, False),
+        ("numpy f32 board", "numpy", "float32", True, False),
+    ]
     for count in (1, 100):
         configs = sweep_configs(count)
         elements = n * count
         baseline = python_loop_seconds(acc_list, rate_list, dt_list, configs) / elements * 1e9
         print(f"{count:>7} {'pure Python':<16} {baseline:>17.1f} {'1.0x':>15}")
-        for precision in ("float64", "float32"):
-            for backend in backends:
-                seconds = best_seconds(
-                    lambda b=backend, p=precision, c=configs: kalman_filter(
-                        acc, rate, dt, c, backend=b, precision=p
-                    ),
-                    args.repeats if backend == "numba" else max(2, args.repeats // 10),
-                )
-                ns = seconds / elements * 1e9
-                label = f"{backend} {precision}"
-                print(f"{count:>7} {label:<16} {ns:>17.2f} {baseline / ns:>14.0f}x")
-            if "numba" in backends:  # the same sweep writing into one reused output buffer
-                buffer = np.empty((n, count), dtype=precision)
-                seconds = best_seconds(
-                    lambda p=precision, c=configs, o=buffer: kalman_filter(
-                        acc, rate, dt, c, precision=p, out=o
-                    ),
-                    args.repeats,
-                )
-                ns = seconds / elements * 1e9
-                label = f"numba {precision} out="
-                print(f"{count:>7} {label:<16} {ns:>17.2f} {baseline / ns:>14.0f}x")
+        for label, backend, precision, unwrap, reuse in paths:
+            if backend not in backends:
+                continue
+            dtype = np.float32 if precision == "float32" and unwrap else np.float64
+            buffer = np.empty((n, count), dtype=dtype) if reuse else None
+
+            def run(b=backend, p=precision, u=unwrap, c=configs, o=buffer):
+                kalman_filter(acc, rate, dt, c, backend=b, precision=p, unwrap_output=u, out=o)
+
+            seconds = best_seconds(run, args.repeats if backend == "numba" else 2)
+            ns = seconds / elements * 1e9
+            print(f"{count:>7} {label:<16} {ns:>17.2f} {baseline / ns:>14.0f}x")
 
 
 if __name__ == "__main__":

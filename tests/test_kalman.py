@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from tiltlog.errors import ConfigError, TiltlogError
 from tiltlog.filters import complementary_filter
+from tiltlog.firmware import kalman as firmware_kalman
 from tiltlog.kalman import (
     KalmanConfig,
     board_acc_angle,
@@ -110,10 +111,37 @@ def test_float32_differs_from_float64_by_a_small_documented_amount():
     acc, rate, dt, _ = tilt_recording(n=12000, seed=4)
     f64 = kalman_filter(acc, rate, dt).angle[0]
     f32 = kalman_filter(acc, rate, dt, precision="float32").angle[0]
-    assert f32.dtype == np.float32  # exactly the board's values, not widened
+    board_values = kalman_filter(acc, rate, dt, precision="float32", unwrap_output=True).angle
+    assert board_values.dtype == np.float32  # the state itself, exactly the board's values
     difference = np.abs(f64 - f32)
     assert 0 < difference.max() < 2e-3  # degrees: float32 rounding, far below the 0.06° noise
     assert np.sqrt(np.mean(difference**2)) < 5e-4
+
+
+def firmware_filter_run(acc, rate, dt, config):
+    """The board's own Kalman class (firmware/kalman.py) fed numpy float32 scalars, so each of
+    its operations rounds to float32 exactly as MicroPython's float32 does on the RP2040."""
+    f = np.float32
+    board = firmware_kalman.Kalman(f(config.q_angle), f(config.q_bias), f(config.r_measure))
+    board.reset(f(acc[0]))
+    angles = [board.angle]
+    for i in range(1, len(acc)):
+        angles.append(board.update(f(acc[i]), f(rate[i]), f(dt[i])))
+    assert all(type(value) is np.float32 for value in angles)  # nothing widened to float64
+    return np.array(angles, dtype=np.float32)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_float32_mode_is_the_firmware_filter_bit_for_bit(backend):
+    acc, rate, dt, _ = tilt_recording(n=3000, seed=9)
+    wheel_acc, wheel_rate, wheel_dt, _ = rotating_wheel(n=3000, rate_dps=-230.0)
+    config = KalmanConfig(q_angle=0.002, q_bias=0.004, r_measure=0.05)
+    for a, r, d in ((acc, rate, dt), (wheel_acc, wheel_rate + 0.3, wheel_dt)):
+        board = firmware_filter_run(a, r, d, config)
+        host = kalman_filter(a, r, d, config, precision="float32", unwrap_output=True,
+                             backend=backend).angle[0]  # fmt: skip
+        np.testing.assert_array_equal(host, board)
+    assert np.ptp(board) > 3 * 360.0  # the wheel really went round, through the wrap, many times
 
 
 def test_board_inputs_round_like_the_board():
@@ -242,3 +270,36 @@ def test_without_numba_auto_falls_back_to_numpy_with_the_same_answer():
     with_numba = kalman_filter(acc, rate, 0.01, backend="numba")
     np.testing.assert_array_equal(angles[0], with_numba.angle[0])
     np.testing.assert_allclose(angles[1], complementary_filter(acc, rate, 0.01), atol=1e-12)
+
+
+def _next_to_turns():
+    """Innovations a hair either side of odd multiples of 180°, where a floored % is delicate."""
+    values = []
+    for turns in (1, 2, 3, 7, 40, 333):
+        for sign in (1.0, -1.0):
+            edge = np.float32(sign * (360.0 * turns - 180.0))
+            values += [edge, np.nextafter(edge, np.float32(0)), np.nextafter(edge, np.float32(1e9))]
+    return [float(v) for v in values]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    state=st.one_of(
+        st.floats(-1e5, 1e5, width=32),
+        st.sampled_from([-540.0, -180.0, 0.0, 180.0, 359.99997, 1e4]),
+    ),
+    innovation=st.one_of(st.floats(-1e5, 1e5, width=32), st.sampled_from(_next_to_turns())),
+    precision=st.sampled_from(["float64", "float32"]),
+)
+def test_innovation_wrap_is_the_firmwares_floored_modulo_bit_for_bit(state, innovation, precision):
+    # sample 0 puts the state at `state`; sample 1 measures state + innovation with no motion
+    acc = np.array([state, state + innovation])
+    rate, dt = np.zeros(2), np.array([0.01, 0.01])
+    config = KalmanConfig(q_angle=0.5, q_bias=0.003, r_measure=0.03)  # a large gain: y shows
+    expected, _ = kalman_reference(acc, rate, dt, config, precision=precision)
+    for backend in ("numba", "numpy"):
+        run = kalman_filter(acc, rate, dt, config, precision=precision, unwrap_output=True,
+                            backend=backend)  # fmt: skip
+        np.testing.assert_array_equal(run.angle[0], expected)
+    if precision == "float32":
+        np.testing.assert_array_equal(firmware_filter_run(acc, rate, dt, config), expected)

@@ -17,7 +17,8 @@ device-clock interval ending at sample i; ``dt[0]`` is ignored)::
     K0     = P00 / S
     K1     = P10 / S
     y      = newAngle - angle
-    y      = y - 360 if y >= 180 else (y + 360 if y < -180 else y)      # wrap_innovation only
+    if y >= 180 or y < -180:                       # wrap_innovation only
+        y  = (y + 180) % 360 - 180                 # Python's floored %, as MicroPython's
     angle += K0 * y
     bias  += K1 * y
     P00_old, P01_old = P00, P01
@@ -25,13 +26,14 @@ device-clock interval ending at sample i; ``dt[0]`` is ignored)::
     P01   -= K0 * P01_old
     P10   -= K1 * P00_old
     P11   -= K1 * P01_old
-    angle  = angle - 360 if angle >= 180 else (angle + 360 if angle < -180 else angle)  # idem
 
-The library itself has neither wrap line. With ``wrap_innovation`` (the default) the innovation
-goes the short way round, so an angle passing ±180° (a wheel) does not drive the filter through
-a 360° transient; the state angle is kept in [-180, 180) too, which keeps float32 precision and
-keeps y within one turn so a single conditional ±360 suffices (valid while |dt·rate| < 180°).
-Whole turns are counted separately, so an unwrapped output is exact: ``angle + 360·turns``.
+The library itself has no wrap line. With ``wrap_innovation`` (the default) the innovation goes
+the short way round, so an angle passing ±180° (a wheel) does not drive the filter through a
+360° transient; the wrap is skipped when y is already in range, so the usual step has no extra
+rounding. The state angle is not wrapped: it is continuous (the "unwrapped" output), and the
+wrapped output is that angle folded into [-180, 180) afterwards. This is firmware/kalman.py's
+``Kalman.update`` line for line; tests/test_kalman.py runs that very class in float32 against
+``precision="float32"`` here, bit for bit.
 
 Equivalence with the textbook filter (what tests/test_kalman.py checks against filterpy):
 with ``F = [[1, -dt], [0, 1]]``, ``B = [[dt], [0]]``, ``u = newRate``, ``H = [[1, 0]]``,
@@ -41,9 +43,10 @@ with ``F = [[1, -dt], [0, 1]]``, ``B = [[dt], [0]]``, ``u = newRate``, ``H = [[1
 for the optimal gain; only rounding differs (≈1e-16 relative).
 
 ``precision="float32"`` reproduces the RP2040 (MicroPython floats are IEEE binary32, and the
-bootrom's add/sub/mul/div round correctly): every input is rounded to float32 first and every
-operation above is done in float32 in the order written. Use :func:`board_acc_angle`,
-:func:`board_gyro_rate` and :func:`board_dt` to rebuild the board's own inputs from raw counts.
+bootrom's add/sub/mul/div round correctly; fmod is exact): every input is rounded to float32
+first and every operation above is done in float32 in the order written. Use
+:func:`board_acc_angle`, :func:`board_gyro_rate` and :func:`board_dt` to rebuild the board's own
+inputs from raw counts.
 
 A sweep runs many configurations in ONE pass: the sample loop is outside, the configurations are
 the inner loop (contiguous, so it vectorises). numba is used when installed (imported lazily so
@@ -88,8 +91,8 @@ class KalmanResult:
     """Output of one pass; arrays are shaped (n_configs, n_samples)."""
 
     configs: tuple[KalmanConfig, ...]
-    # degrees, wrapped into [-180, 180) unless unwrapped was asked; float64, except float32 in
-    # float32 precision when wrapped (then it is exactly the board's value)
+    # degrees, wrapped into [-180, 180) unless unwrapped was asked; float64, except the
+    # unwrapped angle in float32 precision, which stays float32: exactly the board's value
     angle: np.ndarray
     bias: np.ndarray | None  # °/s per sample, when keep_history (in the state's precision)
     gain: np.ndarray | None  # K0 per sample (0 at sample 0), when keep_history
@@ -132,27 +135,22 @@ def kalman_filter(
     q_angle = np.array([c.q_angle for c in configs], dtype=dtype)
     q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
     r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
-    state = _initial_state(acc[0], n_cfg, dtype, wrap_innovation)
-    # float32 results stay float32 (the board's values, half the bytes to write) unless they
-    # need more: an unwrapped angle adds whole turns, and the library-exact path wraps after.
-    exact_in_state_dtype = precision == "float32" and wrap_innovation and not unwrap_output
-    out_angle = _output_buffer(out, (n, n_cfg), np.float32 if exact_in_state_dtype else np.float64)
+    state = _initial_state(acc[0], n_cfg, dtype)
+    exact_state = precision == "float32" and unwrap_output  # the board's own float32 values
+    out_angle = _output_buffer(out, (n, n_cfg), np.float32 if exact_state else np.float64)
     history_rows = n if keep_history else 0
     out_bias = np.zeros((history_rows, n_cfg), dtype=dtype)
     out_gain = np.zeros((history_rows, n_cfg), dtype=dtype)
-    # Options as numbers keep the compiled loop branch-free (see _make_kalman_loop).
+    # half = +inf turns the innovation wrap off without a branch (see _make_kalman_loop).
     half = dtype(180.0) if wrap_innovation else dtype(np.inf)
     full = dtype(360.0)
-    turn_scale = 360.0 if unwrap_output else 0.0
 
-    loop, used = _select_loop(backend, track_turns=wrap_innovation and unwrap_output,
-                              keep_history=keep_history)  # fmt: skip
-    loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full, turn_scale,
-         out_angle, out_bias, out_gain, *state)
-
+    loop, used = _select_loop(backend, wrap_output=not unwrap_output, keep_history=keep_history)
+    loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full,
+         out_angle, out_bias, out_gain, *state)  # fmt: skip
+    if used == "numpy" and not unwrap_output:
+        out_angle[:] = _fold(out_angle)
     angle = out_angle.T
-    if not wrap_innovation and not unwrap_output:
-        angle = _wrap(angle)
     return KalmanResult(
         configs=configs,
         angle=angle,
@@ -161,7 +159,7 @@ def kalman_filter(
         final_bias=state[1].astype(np.float64),
         final_p00=state[2].astype(np.float64),
         precision=precision,
-        unwrapped=unwrap_output or not wrap_innovation,
+        unwrapped=unwrap_output,
         backend=used,
     )
 
@@ -175,7 +173,7 @@ def kalman_reference(
     precision: Precision = "float64",
     wrap_innovation: bool = True,
 ) -> tuple[list[float], list[float]]:
-    """The same filter as a plain scalar Python loop: (angle, bias) lists, as the state holds them.
+    """The same filter as a plain scalar Python loop: (angle, bias) lists, the angle unwrapped.
 
     It is the readable statement of the model that the fast paths are tested against, and the
     pure-Python baseline the benchmark compares them with. In float32 every value is a numpy
@@ -185,8 +183,6 @@ def kalman_reference(
     qa, qb, r = f(config.q_angle), f(config.q_bias), f(config.r_measure)
     half, full = f(180.0), f(360.0)
     angle, bias = f(acc_angle[0]), f(0.0)
-    if wrap_innovation:
-        angle = angle - full if angle >= half else angle
     p00 = p01 = p10 = p11 = f(0.0)
     angles, biases = [float(angle)], [float(bias)]
     for i in range(1, len(acc_angle)):
@@ -201,8 +197,8 @@ def kalman_reference(
         k0 = p00 / s
         k1 = p10 / s
         y = new_angle - angle
-        if wrap_innovation:
-            y = y - full if y >= half else (y + full if y < -half else y)
+        if wrap_innovation and (y >= half or y < -half):
+            y = (y + half) % full - half  # floored, in float32 too (numpy's % is Python's)
         angle += k0 * y
         bias += k1 * y
         p00_old, p01_old = p00, p01
@@ -210,22 +206,24 @@ def kalman_reference(
         p01 -= k0 * p01_old
         p10 -= k1 * p00_old
         p11 -= k1 * p01_old
-        if wrap_innovation:
-            angle = angle - full if angle >= half else (angle + full if angle < -half else angle)
         angles.append(float(angle))
         biases.append(float(bias))
     return angles, biases
 
 
 def board_acc_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:
-    """The board's accelerometer angle, float32: atan2(a_num, a_den) * 180 / pi from int16 counts.
+    """The board's accelerometer angle, float32: ``math.degrees(math.atan2(a_num, a_den))``.
 
-    numpy's float32 arctan2 and the board's atan2f may differ in the last bit (neither promises
-    correct rounding); the +, *, / after it are exact float32 operations as on the board.
+    MicroPython's degrees(x) is one multiply, ``x * (180 / pi)`` with the constant folded in
+    float32 (firmware/main.py uses it). numpy's float32 arctan2 and the board's atan2f may differ
+    in the last bit (neither promises correct rounding); the multiply is exact float32.
     """
     num = np.asarray(a_num).astype(np.float32)
     den = np.asarray(a_den).astype(np.float32)
-    return np.arctan2(num, den) * np.float32(180.0) / np.float32(math.pi)
+    return np.arctan2(num, den) * _DEGREES_PER_RADIAN_F32
+
+
+_DEGREES_PER_RADIAN_F32 = np.float32(180.0) / np.float32(math.pi)
 
 
 def board_gyro_rate(
@@ -270,35 +268,38 @@ def _output_buffer(out: np.ndarray | None, shape: tuple[int, int], dtype: type) 
     return out
 
 
-def _initial_state(first_angle, n_cfg: int, dtype: type, wrap_innovation: bool) -> list:
-    angle0 = dtype(first_angle)
-    if wrap_innovation and angle0 >= dtype(180.0):  # atan2 can return exactly +180
-        angle0 = angle0 - dtype(360.0)
-    angle = np.full(n_cfg, angle0, dtype=dtype)
-    zeros = [np.zeros(n_cfg, dtype=dtype) for _ in range(5)]  # bias, P00, P01, P10, P11
-    turns = np.zeros(n_cfg, dtype=np.float64)
-    return [angle, *zeros, turns]
+def _initial_state(first_angle, n_cfg: int, dtype: type) -> list:
+    angle = np.full(n_cfg, dtype(first_angle), dtype=dtype)
+    return [angle, *(np.zeros(n_cfg, dtype=dtype) for _ in range(5))]  # bias, P00, P01, P10, P11
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return angle - 360.0 * np.floor((angle + 180.0) / 360.0)  # np.mod is ~5x slower
-
-
-def _make_kalman_loop(track_turns: bool, keep_history: bool):
+def _make_kalman_loop(wrap_output: bool, keep_history: bool):
     """The scalar loops, samples outside and configurations inside, for numba to compile.
 
-    The two flags are closure constants, so numba compiles (and caches) one lean variant per
-    combination: a store the variant does not need (turns, bias, gain) costs up to 30 %, and a
-    run-time branch around it stops the configuration loop from vectorising at all. The wraps
-    are selects; half = +inf disables them.
+    The flags are closure constants, so numba compiles (and caches) one lean variant for each:
+    a store a variant does not need costs up to 30 %, and a run-time branch around it stops the
+    configuration loop from vectorising at all. For the same reason the innovation wrap is
+    computed branch-free and selected; half = +inf turns it off.
+
+    ``(y + 180) % 360`` (floored, as Python and MicroPython do it) is rebuilt from operations that
+    vectorise: ``x − 360·trunc(x · (1/360))`` is fmod(x, 360) exactly once the quotient, which may
+    be one off near an integer, is corrected (the subtraction itself is exact); then a negative
+    remainder gets 360 added, the one rounding step the floored % has. Tests hold it to the
+    firmware's own ``%`` bit for bit.
     """
 
-    def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
-             out_angle, out_bias, out_gain,
-             angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
+    def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
+             out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
         n_cfg = q_angle.shape[0]
+        zero = full - full  # constants in the state's precision (half may be +inf)
+        per_turn = (full / full) / full  # 1/360 rounded: a quotient only needs to be near
         for c in range(n_cfg):
-            out_angle[0, c] = angle[c]
+            a = angle[c]
+            if wrap_output:
+                w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+                out_angle[0, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
+            else:
+                out_angle[0, c] = a
         for i in range(1, acc.shape[0]):
             new_angle = acc[i]
             new_rate = rate[i]
@@ -318,21 +319,25 @@ def _make_kalman_loop(track_turns: bool, keep_history: bool):
                 k0 = q00 / s
                 k1 = q10 / s
                 y = new_angle - a
-                y = y - full if y >= half else (y + full if y < -half else y)
+                x = y + half
+                r = x - full * np.trunc(x * per_turn)
+                if x >= zero:
+                    r = r - full if r >= full else (r + full if r < zero else r)
+                else:
+                    r = r + full if r <= -full else (r - full if r > zero else r)
+                r = r + full if r < zero else r
+                y = r - half if (y >= half or y < -half) else y
                 a += k0 * y
                 b += k1 * y
                 p00[c] = q00 - k0 * q00
                 p01[c] = q01 - k0 * q01
                 p10[c] = q10 - k1 * q00
                 p11[c] = q11 - k1 * q01
-                up = a >= half
-                down = a < -half
-                a = a - full if up else (a + full if down else a)
                 angle[c] = a
                 bias[c] = b
-                if track_turns:
-                    turns[c] += (1.0 if up else 0.0) - (1.0 if down else 0.0)
-                    out_angle[i, c] = a + turn_scale * turns[c]
+                if wrap_output:  # folded into [-180, 180) in float64, for output only
+                    w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+                    out_angle[i, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
                 else:
                     out_angle[i, c] = a
                 if keep_history:
@@ -342,12 +347,18 @@ def _make_kalman_loop(track_turns: bool, keep_history: bool):
     return loop
 
 
-def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scale,
-                out_angle, out_bias, out_gain,
-                angle, bias, p00, p01, p10, p11, turns):  # fmt: skip
+def _fold(angle: np.ndarray) -> np.ndarray:
+    """Fold into [-180, 180) in float64, exactly as the compiled loop folds its output."""
+    a = angle.astype(np.float64)
+    w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+    return np.where(w >= 180.0, w - 360.0, np.where(w < -180.0, w + 360.0, w))
+
+
+def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
+                out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
     """The same steps with numpy arrays over configurations; the fallback without numba."""
     keep_history = out_bias.shape[0] > 0
-    out_angle[0] = angle
+    out_angle[0] = angle  # the raw state: kalman_filter folds it afterwards when asked
     a, b = angle.copy(), bias.copy()
     q00, q01, q10, q11 = p00.copy(), p01.copy(), p10.copy(), p11.copy()
     for i in range(1, acc.shape[0]):
@@ -361,15 +372,13 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full, turn_scal
         k0 = q00 / s
         k1 = q10 / s
         y = new_angle - a
-        y = np.where(y >= half, y - full, np.where(y < -half, y + full, y))
+        outside = (y >= half) | (y < -half)
+        if outside.any():
+            y = np.where(outside, np.remainder(y + half, full) - half, y)
         a = a + k0 * y
         b = b + k1 * y
         q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
-        up, down = a >= half, a < -half
-        a = np.where(up, a - full, np.where(down, a + full, a))
-        turns += up
-        turns -= down
-        out_angle[i] = a + turn_scale * turns
+        out_angle[i] = a
         if keep_history:
             out_bias[i] = b
             out_gain[i] = k0
@@ -389,18 +398,18 @@ def numba_available() -> bool:
     return True
 
 
-def _select_loop(backend: Backend, *, track_turns: bool, keep_history: bool):
+def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool):
     if backend not in ("auto", "numba", "numpy"):
         raise ConfigError(f"The Kalman backend must be auto, numba or numpy, not {backend!r}.")
     if backend == "numpy" or (backend == "auto" and not numba_available()):
         return _numpy_loop, "numpy"
     if not numba_available():
         raise ConfigError("The numba backend was asked for but numba is not installed.")
-    key = (track_turns, keep_history)
+    key = (wrap_output, keep_history)
     if key not in _compiled_loops:
         import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
 
         _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(
-            _make_kalman_loop(track_turns, keep_history)
+            _make_kalman_loop(wrap_output, keep_history)
         )
     return _compiled_loops[key], "numba"
