@@ -296,7 +296,7 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
         for c in range(n_cfg):
             a = angle[c]
             if wrap_output:
-                w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+                w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
                 out_angle[0, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
             else:
                 out_angle[0, c] = a
@@ -336,7 +336,7 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
                 angle[c] = a
                 bias[c] = b
                 if wrap_output:  # folded into [-180, 180) in float64, for output only
-                    w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+                    w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
                     out_angle[i, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
                 else:
                     out_angle[i, c] = a
@@ -347,10 +347,13 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
     return loop
 
 
+_PER_TURN = 1.0 / 360.0  # a multiply, not a division: the selects after it correct the floor
+
+
 def _fold(angle: np.ndarray) -> np.ndarray:
     """Fold into [-180, 180) in float64, exactly as the compiled loop folds its output."""
     a = angle.astype(np.float64)
-    w = a - 360.0 * np.floor((a + 180.0) / 360.0)
+    w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
     return np.where(w >= 180.0, w - 360.0, np.where(w < -180.0, w + 360.0, w))
 
 
