@@ -1,0 +1,315 @@
+"""The replay engine: any filter configuration over any recording → the study's metrics.
+
+prepare() turns a recording into filter inputs from the lossless raw counts (accelerometer
+angle, bias-corrected rate of the tilt axis, dt from the device clock); replay_recording()
+runs the baselines (accelerometer, gyro integration, the board's own filter), the Kalman
+configurations (a sweep is one vectorised pass) and, if asked, a complementary filter, then the
+metrics the session's experiment calls for. It also re-runs the board's filter in float32 from
+the recording's HELLO and says how closely that reproduces the board's angle.
+
+Pure computation over arrays: no printing, no files written (see replay_output, replay_report).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from tiltlog import units
+from tiltlog.angles import unwrap_deg
+from tiltlog.device import AXES, DeviceInfo
+from tiltlog.errors import ConfigError
+from tiltlog.filters import ComplementaryConfig, complementary_filter, gyro_integrated_angle
+from tiltlog.kalman import (
+    KalmanConfig,
+    board_acc_angle,
+    board_dt,
+    board_gyro_rate,
+    kalman_filter,
+)
+from tiltlog.metrics.holds import Hold
+from tiltlog.metrics.noise import kalman_convergence
+from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
+from tiltlog.reader import Recording
+from tiltlog.session import Session
+from tiltlog.sweep import config_label
+
+FILTERS = ("kalman", "complementary")
+BASELINES = ("acc", "gyro", "board")  # always computed: the study's three signals + the board
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplayOptions:
+    configs: tuple[KalmanConfig, ...] = (KalmanConfig(),)
+    filters: tuple[str, ...] = ("kalman",)
+    alpha: float = 0.98  # complementary filter
+    precision: str = "float64"
+    metrics: tuple[str, ...] | None = None  # None: the experiment's defaults
+    unwrap: bool | None = None  # None: unwrap for the wheel, where the angle passes ±180°
+
+    def __post_init__(self) -> None:
+        unknown = [f for f in self.filters if f not in FILTERS]
+        if unknown:
+            raise ConfigError(f"Unknown filter {unknown[0]!r}; choose from {', '.join(FILTERS)}.")
+        if not self.configs and "kalman" in self.filters:
+            raise ConfigError("The Kalman filter needs at least one configuration.")
+        ComplementaryConfig(alpha=self.alpha)  # validates alpha
+
+
+@dataclass(frozen=True)
+class ReplayInputs:
+    """One recording's samples as filter inputs (row i = i-th sample)."""
+
+    path: Path
+    session: Session
+    device: DeviceInfo
+    t: np.ndarray  # s, device clock since the first sample
+    dt: np.ndarray  # s, the interval ending at each sample (dt[0] = 0, unused)
+    acc_angle: np.ndarray  # degrees, atan2 of the configured axes
+    gyro_rate: np.ndarray  # °/s, the configured axis and sign, calibrated bias removed
+    gyro_xyz: np.ndarray  # (n, 3) °/s, bias not removed
+    raw: np.ndarray  # (n, 7) int16 as recorded
+    t_us: np.ndarray
+    boot: np.ndarray
+    seq: np.ndarray
+    board_angle: np.ndarray  # float32, the board's own filter
+    truth: np.ndarray | None  # degrees, aligned to the samples; None for real hardware
+    holds: tuple[Hold, ...]
+    references: tuple[float, ...]
+    frames_lost: int  # from the link summary
+
+
+@dataclass(frozen=True)
+class BoardMatch:
+    """How closely a float32 host replay of the board's filter reproduces its angle."""
+
+    compared: int
+    identical: int  # bit-for-bit equal float32 angles
+    max_abs_diff_deg: float
+    rms_diff_deg: float
+    frames_lost: int  # on the link: samples the board filtered that the host never got
+
+    def sentence(self) -> str:
+        share = 100.0 * self.identical / self.compared if self.compared else 0.0
+        text = (
+            f"float32 host replay of the board's filter: {share:.1f} % of {self.compared} "
+            f"samples bit-identical, max |difference| {self.max_abs_diff_deg:.3g}°, "
+            f"RMS {self.rms_diff_deg:.3g}°"
+        )
+        if self.frames_lost:
+            text += f" ({self.frames_lost} frames lost on the link: the board's state differs)"
+        return text
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    path: Path
+    experiment: str
+    trial: int
+    n_samples: int
+    duration_s: float
+    labels: tuple[str, ...]  # the Kalman estimates, in config order
+    configs: tuple[KalmanConfig, ...]
+    metrics: dict
+    board_match: BoardMatch | None
+    warnings: tuple[str, ...]
+    settled_s: float
+    estimates: dict = field(repr=False)  # name -> angle series (not in JSON)
+    bias: dict = field(repr=False)  # Kalman label -> final bias estimate, °/s
+    t: np.ndarray = field(repr=False)
+
+
+def prepare(recording: Recording) -> ReplayInputs:
+    """Filter inputs from a recording's raw counts (the lossless source)."""
+    device = recording.require_device()
+    samples = recording.load_samples()
+    session = Session.from_metadata(recording.session)
+    t = (samples.device_time_ns - samples.device_time_ns[0]) * 1e-9
+    dt = np.diff(t, prepend=t[0])
+    # A duplicate timestamp cannot come from the board's loop; keep the filter defined anyway.
+    dt[1:] = np.maximum(dt[1:], 1e-6)
+    truth = None
+    truth_rec = recording.load_truth()
+    if truth_rec is not None and len(truth_rec.angle_deg):
+        truth = _align(samples.device_time_ns, truth_rec.device_time_ns, truth_rec.angle_deg)
+    return ReplayInputs(
+        path=recording.path,
+        session=session,
+        device=device,
+        t=t,
+        dt=dt,
+        acc_angle=units.acc_angle_deg(samples.raw, device),
+        gyro_rate=units.tilt_rate_dps(samples.raw, device),
+        gyro_xyz=units.gyro_dps(samples.raw, device),
+        raw=samples.raw,
+        t_us=samples.t_us,
+        boot=samples.boot,
+        seq=samples.seq,
+        board_angle=samples.board_angle,
+        truth=truth,
+        holds=_holds(recording, session),
+        references=session.ref_angles,
+        frames_lost=int(recording.link_summary.get("frames_lost", "0") or 0),
+    )
+
+
+def _align(sample_ns: np.ndarray, truth_ns: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Truth at each sample: the TRUTH frame with the same device time (one per sample)."""
+    if len(truth_ns) == len(sample_ns) and np.array_equal(truth_ns, sample_ns):
+        return np.asarray(angle, dtype=np.float64)
+    idx = np.clip(np.searchsorted(truth_ns, sample_ns), 0, len(truth_ns) - 1)
+    out = np.asarray(angle, dtype=np.float64)[idx]
+    out[truth_ns[idx] != sample_ns] = np.nan  # no truth for that sample
+    return out
+
+
+def _holds(recording: Recording, session: Session) -> tuple[Hold, ...]:
+    """Holds known to the recording: the simulator's, else reference-angle markers."""
+    text = recording.session.get("holds", "")
+    if text:
+        return tuple(Hold(h[0], h[1], h[2]) for h in json.loads(text))
+    markers = [m for m in recording.load_markers() if m.reference_angle_deg is not None]
+    holds = []
+    for i, m in enumerate(markers):
+        end = markers[i + 1].device_time_s if i + 1 < len(markers) else float("inf")
+        holds.append(Hold(m.device_time_s, end, m.reference_angle_deg))
+    return tuple(holds)
+
+
+def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> TrialResult:
+    """Runs every estimate and the metrics; see the module docstring."""
+    session = inputs.session
+    unwrap = options.unwrap if options.unwrap is not None else session.experiment == "wheel"
+    acc = unwrap_deg(inputs.acc_angle) if unwrap else inputs.acc_angle
+    board = inputs.board_angle.astype(np.float64)
+    estimates = {
+        "acc": acc,
+        "gyro": gyro_integrated_angle(
+            inputs.gyro_rate, inputs.dt, initial_angle=float(inputs.acc_angle[0])
+        ),
+        "board": unwrap_deg(board) if unwrap else board,
+    }
+    labels: tuple[str, ...] = ()
+    bias: dict[str, float] = {}
+    configs = options.configs if "kalman" in options.filters else ()
+    if configs:
+        result = kalman_filter(
+            inputs.acc_angle,
+            inputs.gyro_rate,
+            inputs.dt,
+            configs,
+            precision=options.precision,
+            unwrap_output=unwrap,
+        )
+        labels = tuple(_kalman_name(c, len(configs)) for c in configs)
+        for label, angle, b in zip(labels, result.angle, result.final_bias):
+            estimates[label] = np.asarray(angle, dtype=np.float64)
+            bias[label] = float(b)
+    if "complementary" in options.filters:
+        estimates["complementary"] = complementary_filter(
+            inputs.acc_angle,
+            inputs.gyro_rate,
+            inputs.dt,
+            ComplementaryConfig(alpha=options.alpha),
+            unwrap_output=unwrap,
+        )
+    truth = inputs.truth
+    if truth is not None and unwrap:
+        truth = unwrap_deg(truth)
+    settled = max(
+        (kalman_convergence(inputs.dt, c, n_samples=len(inputs.t)).index for c in configs),
+        default=0,
+    )
+    settled = min(settled, max(len(inputs.t) - 2, 0))
+    names = list(metric_names(session.experiment, options.metrics))
+    if truth is not None and "truth" not in names:
+        names.append("truth")
+    warnings: list[str] = []
+    metric_inputs = MetricInputs(
+        t=inputs.t,
+        estimates=estimates,
+        gyro_rate=inputs.gyro_rate,
+        gyro_xyz=inputs.gyro_xyz,
+        gyro_axis=AXES[inputs.device.gyro_axis],
+        gyro_sign=inputs.device.gyro_sign,
+        settled_index=settled,
+        kalman_bias_dps=bias.get(labels[0]) if labels else None,
+        holds=inputs.holds,
+        references=inputs.references,
+        truth=truth,
+    )
+    metrics = compute_metrics(names, metric_inputs)
+    axis = metrics.get("axis")
+    if axis is not None and getattr(axis, "status", "") == "mismatch":
+        warnings.append(axis.message)
+    match = board_reproduction(inputs)
+    return TrialResult(
+        path=inputs.path,
+        experiment=session.experiment,
+        trial=session.trial,
+        n_samples=len(inputs.t),
+        duration_s=float(inputs.t[-1]) if len(inputs.t) else 0.0,
+        labels=labels,
+        configs=configs,
+        metrics=metrics,
+        board_match=match,
+        warnings=tuple(warnings),
+        settled_s=float(inputs.t[settled]) if len(inputs.t) else 0.0,
+        estimates=estimates,
+        bias=bias,
+        t=inputs.t,
+    )
+
+
+def _kalman_name(config: KalmanConfig, count: int) -> str:
+    return "kalman" if count == 1 else f"kalman[{config_label(config)}]"
+
+
+def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
+    """The board's own filter re-run in float32 from HELLO's parameters, per boot.
+
+    Each boot restarts the board's filter at its first sample (docs/protocol.md); the same
+    restart happens here. Samples lost on the link were still filtered on the board, so after
+    a loss the two can differ; the losses are reported with the match.
+    """
+    device = inputs.device
+    n = len(inputs.t)
+    if n < 2:
+        return None
+    config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias, r_measure=device.r_measure)
+    raw = inputs.raw
+    acc = board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis])
+    rate = board_gyro_rate(
+        raw[:, units.GX + device.gyro_axis],
+        bias_counts=device.gyro_bias_counts[device.gyro_axis],
+        lsb_per_dps=device.gyro_lsb_per_dps,
+        sign=device.gyro_sign,
+    )
+    t_us = inputs.t_us.astype(np.int64)
+    period = device.ticks_period
+    dt_us = np.diff(t_us, prepend=t_us[0]) % period
+    dt_us[dt_us > period // 2] -= period
+    replayed = np.empty(n, dtype=np.float32)
+    starts = np.flatnonzero(np.diff(inputs.boot, prepend=inputs.boot[0] - 1))
+    ends = np.append(starts[1:], n)
+    for lo, hi in zip(starts, ends):
+        if hi - lo < 2:
+            replayed[lo:hi] = acc[lo:hi]
+            continue
+        seg_dt = board_dt(np.maximum(dt_us[lo:hi], 1))
+        result = kalman_filter(
+            acc[lo:hi], rate[lo:hi], seg_dt, config, precision="float32", unwrap_output=True
+        )
+        replayed[lo:hi] = result.angle[0]
+    board = inputs.board_angle.astype(np.float32)
+    diff = (replayed.astype(np.float64) - board.astype(np.float64) + 180.0) % 360.0 - 180.0
+    return BoardMatch(
+        compared=n,
+        identical=int(np.count_nonzero(replayed == board)),
+        max_abs_diff_deg=float(np.max(np.abs(diff))),
+        rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
+        frames_lost=inputs.frames_lost,
+    )

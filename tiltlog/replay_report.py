@@ -1,0 +1,304 @@
+"""Replay results as text tables in the study's form, and as JSON for scripts.
+
+Several files of one experiment are trials: each table shows every trial and the mean over
+trials, as the study reports them. The study's own figures stand beside ours where it gave any.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from tiltlog.replay import TrialResult
+
+# The study's averages over 3 trials (paper §5; design.md): std of each signal, degrees.
+STUDY_NOISE = {
+    "static": {"acc": 0.192, "gyro": 0.136, "kalman": 0.075},
+    "long": {"acc": 0.172, "gyro": 0.217, "kalman": 0.063},
+}
+EXPERIMENT_TITLES = {
+    "static": "Experiment 1 — static, short",
+    "long": "Experiment 2 — static, long",
+    "angles": "Experiment 3 — fixed angles",
+    "steps": "Experiment 4 — steps between fixed angles",
+    "wheel": "Experiment 5 — rotating wheel",
+    "free": "Free recording",
+}
+_SIGNAL_NAMES = {
+    "acc": "angle_acc",
+    "gyro": "angle_gyro",
+    "board": "board kalman",
+    "complementary": "complementary",
+}
+
+
+def _name(estimate: str) -> str:
+    if estimate == "kalman":
+        return "angle_kalman"
+    return _SIGNAL_NAMES.get(estimate, estimate.replace("kalman[", "kalman ").rstrip("]"))
+
+
+def _f(value, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    return f"{value:.{digits}f}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = [
+        "  ".join(
+            str(c).ljust(w) if i == 0 else str(c).rjust(w)
+            for i, (c, w) in enumerate(zip(row, widths))
+        )
+        for row in [header, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join("  " + line for line in lines)
+
+
+def _estimates(results: Sequence[TrialResult]) -> list[str]:
+    first = results[0]
+    return [name for name in first.estimates if all(name in r.estimates for r in results)]
+
+
+def _mean(values: list[float | None]) -> float | None:
+    good = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(good)) if good else None
+
+
+def format_results(results: Sequence[TrialResult]) -> str:
+    """Everything replay found, grouped by experiment, one section per metric."""
+    by_experiment: dict[str, list[TrialResult]] = {}
+    for r in results:
+        by_experiment.setdefault(r.experiment, []).append(r)
+    return "\n\n".join(_format_experiment(exp, trials) for exp, trials in by_experiment.items())
+
+
+def _format_experiment(experiment: str, trials: list[TrialResult]) -> str:
+    trials = sorted(trials, key=lambda r: (r.trial, str(r.path)))
+    n = len(trials)
+    head = [f"{EXPERIMENT_TITLES.get(experiment, experiment)}: {n} trial{'s' * (n != 1)}"]
+    for r in trials:
+        head.append(f"  trial {r.trial}: {r.path} — {r.n_samples} samples, {r.duration_s:.1f} s")
+    parts = ["\n".join(head)]
+    metric_names = list(trials[0].metrics)
+    for metric in metric_names:
+        formatter = _FORMATTERS.get(metric)
+        if formatter is not None:
+            parts.append(formatter(experiment, trials))
+    notes = []
+    for r in trials:
+        if r.board_match is not None:
+            notes.append(f"  trial {r.trial}: {r.board_match.sentence()}")
+        notes.extend(f"  trial {r.trial}: WARNING: {w}" for w in r.warnings)
+    if notes:
+        parts.append("Board\n" + "\n".join(notes))
+    return "\n\n".join(parts)
+
+
+def _trial_columns(trials) -> list[str]:
+    return [f"trial {r.trial}" for r in trials] if len(trials) > 1 else []
+
+
+def _noise(experiment: str, trials: list[TrialResult]) -> str:
+    settled = max(r.settled_s for r in trials)
+    study = STUDY_NOISE.get(experiment, {})
+    header = ["signal", *_trial_columns(trials), "std (IQR)", "std", "peak-peak"]
+    if study:
+        header.append("study")
+    rows = []
+    for est in _estimates(trials):
+        stats = [r.metrics["noise"][est] for r in trials]
+        row = [_name(est)]
+        if len(trials) > 1:
+            row += [_f(s.std_iqr) for s in stats]
+        row += [
+            _f(_mean([s.std_iqr for s in stats])),
+            _f(_mean([s.std for s in stats])),
+            _f(_mean([s.peak_to_peak for s in stats])),
+        ]
+        if study:
+            row.append(_f(study.get(est)) if est in study else "")
+        rows.append(row)
+    title = (
+        f"Noise: standard deviation (degrees) after the filter converged (from "
+        f"{settled:.1f} s), IQR outliers excluded; means over trials"
+    )
+    return title + "\n" + _table(header, rows)
+
+
+def _drift(experiment: str, trials: list[TrialResult]) -> str:
+    header = ["trial", "gyro slope °/min", "change °", "Kalman bias °/s", "bias as °/min"]
+    rows = []
+    for r in trials:
+        d = r.metrics["drift"]
+        rows.append(
+            [
+                str(r.trial),
+                _f(d.slope_deg_per_min),
+                _f(d.change_deg),
+                _f(d.kalman_bias_dps, 4),
+                _f(d.kalman_bias_deg_per_min),
+            ]
+        )
+    if len(trials) > 1:
+        rows.append(
+            [
+                "mean",
+                _f(_mean([r.metrics["drift"].slope_deg_per_min for r in trials])),
+                _f(_mean([r.metrics["drift"].change_deg for r in trials])),
+                "",
+                "",
+            ]
+        )
+    return "Drift of the gyro-integrated angle (linear fit)\n" + _table(header, rows)
+
+
+def _accuracy(experiment: str, trials: list[TrialResult]) -> str:
+    ests = _estimates(trials)
+    header = ["reference °", *[_name(e) for e in ests]]
+    errors: dict[float, dict[str, list[float]]] = {}
+    for r in trials:
+        for est in ests:
+            for h in r.metrics["accuracy"][est]:
+                if h.error_deg is None or h.hold.reference_deg is None:
+                    continue
+                errors.setdefault(h.hold.reference_deg, {}).setdefault(est, []).append(h.error_deg)
+    if not errors:
+        return (
+            "Accuracy: no holds with a reference angle (set --ref-angles when recording, "
+            "or mark reference angles with the digit keys)"
+        )
+    rows = [
+        [f"{ref:g}", *[_f(_mean(errors[ref].get(e, [])), 3) for e in ests]]
+        for ref in sorted(errors)
+    ]
+    return (
+        "Accuracy: mean of each hold minus its reference angle (degrees), mean over "
+        "trials\n" + _table(header, rows)
+    )
+
+
+def _steps(experiment: str, trials: list[TrialResult]) -> str:
+    ests = [e for e in _estimates(trials) if e != "gyro"]
+    header = ["signal", "steps", "rise s", "settling s (±0.5°)", "overshoot °", "lag s"]
+    rows = []
+    for est in ests:
+        steps = [s for r in trials for s in r.metrics["steps"][est]]
+        rows.append(
+            [
+                _name(est),
+                str(len(steps)),
+                _f(_mean([s.rise_time_s for s in steps])),
+                _f(_mean([s.settling_time_s for s in steps])),
+                _f(_mean([s.overshoot_deg for s in steps])),
+                _f(_mean([s.lag_s for s in steps])),
+            ]
+        )
+    return (
+        "Step response: means over all steps of all trials (rise 10–90 %, settling into "
+        "±0.5°, lag at 50 % against the reference)\n" + _table(header, rows)
+    )
+
+
+def _periodic(experiment: str, trials: list[TrialResult]) -> str:
+    header = ["signal", "kind", "frequency Hz", "amplitude °", "residual RMS °", "smoothness °"]
+    rows = []
+    for est in _estimates(trials):
+        fits = [r.metrics["periodic"][est] for r in trials]
+        rows.append(
+            [
+                _name(est),
+                fits[0].kind,
+                _f(_mean([f.frequency_hz for f in fits]), 4),
+                _f(_mean([f.amplitude_deg for f in fits])),
+                _f(_mean([f.rms_residual_deg for f in fits])),
+                _f(_mean([f.smoothness_deg for f in fits]), 4),
+            ]
+        )
+    return "Periodic motion: fitted sinusoid (or rotation), means over trials\n" + _table(
+        header, rows
+    )
+
+
+def _truth(experiment: str, trials: list[TrialResult]) -> str:
+    header = ["signal", "RMSE °", "max error °", "mean error °", "lag s"]
+    rows = []
+    for est in _estimates(trials):
+        cmp = [r.metrics["truth"][est] for r in trials]
+        rows.append(
+            [
+                _name(est),
+                _f(_mean([c.rmse_deg for c in cmp])),
+                _f(_mean([c.max_abs_error_deg for c in cmp])),
+                _f(_mean([c.mean_error_deg for c in cmp])),
+                _f(_mean([c.lag_s for c in cmp]), 4),
+            ]
+        )
+    return "Against the simulator's ground truth, means over trials\n" + _table(header, rows)
+
+
+def _axis(experiment: str, trials: list[TrialResult]) -> str:
+    lines = ["Gyro axis check"]
+    for r in trials:
+        lines.append(f"  trial {r.trial}: {r.metrics['axis'].message}")
+    return "\n".join(lines)
+
+
+_FORMATTERS = {
+    "noise": _noise,
+    "drift": _drift,
+    "accuracy": _accuracy,
+    "steps": _steps,
+    "periodic": _periodic,
+    "truth": _truth,
+    "axis": _axis,
+}
+
+
+# ---- JSON ----
+def _plain(value):
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value) if f.repr}
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if hasattr(value, "__fspath__"):
+        return str(value)
+    return value
+
+
+def results_json(results: Sequence[TrialResult]) -> dict:
+    """All results as plain JSON data (series excluded; see --csv for those)."""
+    trials = []
+    for r in results:
+        trials.append(
+            {
+                "file": str(r.path),
+                "experiment": r.experiment,
+                "trial": r.trial,
+                "samples": r.n_samples,
+                "duration_s": r.duration_s,
+                "settled_s": r.settled_s,
+                "kalman": [
+                    {"label": label, **_plain(config), "final_bias_dps": r.bias[label]}
+                    for label, config in zip(r.labels, r.configs)
+                ],
+                "metrics": _plain(r.metrics),
+                "board_match": _plain(r.board_match),
+                "warnings": list(r.warnings),
+            }
+        )
+    return {"trials": trials, "study": STUDY_NOISE}
