@@ -124,6 +124,77 @@ def info(
     typer.echo(describe_recording(file, as_json=json_out))
 
 
+# ---- replay ----
+QOpt = Annotated[
+    str | None, typer.Option("--q", help="Q_angle: a value, a list a,b,c or a range a:b:n[log].")
+]
+QBiasOpt = Annotated[str | None, typer.Option("--q-bias", help="Q_bias (same forms as --q).")]
+ROpt = Annotated[str | None, typer.Option("--r", help="R_measure (same forms as --q).")]
+
+
+@app.command()
+def replay(
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Recordings; several are trials of one experiment, summarised as the study does."
+        ),
+    ],
+    q: QOpt = None,
+    q_bias: QBiasOpt = None,
+    r: ROpt = None,
+    filter_: Annotated[
+        str, typer.Option("--filter", help="kalman, complementary, or both: kalman,complementary.")
+    ] = "kalman",
+    alpha: Annotated[float, typer.Option(help="Complementary filter: weight on the gyro.")] = 0.98,
+    float32: Annotated[
+        bool, typer.Option("--float32", help="Run the Kalman filter in float32, as the board does.")
+    ] = False,
+    metrics: Annotated[
+        str | None,
+        typer.Option(
+            help="Metrics instead of the experiment's defaults, e.g. "
+            "noise,drift,accuracy,steps,periodic,truth,axis."
+        ),
+    ] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="MCAP: the original topics plus one "
+            "/replay/… topic per configuration (a folder for several files).",
+        ),
+    ] = None,
+    csv: Annotated[Path | None, typer.Option(help="CSV of the replayed series, for R.")] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite existing output files.")] = False,
+) -> None:
+    """Re-run filter configurations over recordings; print the study's metrics."""
+    from tiltlog.replay import ReplayOptions
+    from tiltlog.replay_run import ReplayRequest, run_replay
+    from tiltlog.sweep import kalman_grid, split_names
+
+    options = ReplayOptions(
+        configs=kalman_grid(q, q_bias, r),
+        filters=split_names(filter_),
+        alpha=alpha,
+        precision="float32" if float32 else "float64",
+        metrics=split_names(metrics) if metrics else None,
+    )
+    run = run_replay(
+        ReplayRequest(
+            files=tuple(files),
+            options=options,
+            as_json=json_out,
+            mcap_out=output,
+            csv_out=csv,
+            force=force,
+        )
+    )
+    typer.echo(run.report(json_out))
+
+
 # ---- firmware ----
 @firmware_app.command("install")
 def firmware_install(

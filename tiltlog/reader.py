@@ -97,7 +97,16 @@ class Recording:
     def _frame_batches(self) -> list[dict]:
         if self._batches is None:
             self._batches = list(_iter_topic_messages(self, layout.FRAMES.topic))
-        return self._batches
+        return [msg for _log_time, msg in self._batches]
+
+    def log_time_offset_ns(self) -> int:
+        """log_time − device time of the samples (docs/recording.md, Timing)."""
+        self._frame_batches()
+        for log_time, msg in self._batches:
+            if msg["sample_count"]:
+                first = np.frombuffer(base64.b64decode(msg["sample_device_time_ns"]), "<i8")[0]
+                return int(log_time) - int(first)
+        return self.start_ns
 
     def load_samples(self) -> Samples:
         batches = self._frame_batches()
@@ -125,7 +134,7 @@ class Recording:
     def load_markers(self) -> list[Marker]:
         return [
             Marker(m["device_time_s"], m["label"], m.get("reference_angle_deg"))
-            for m in _iter_topic_messages(self, layout.MARKERS.topic)
+            for _log_time, m in _iter_topic_messages(self, layout.MARKERS.topic)
         ]
 
 
@@ -212,7 +221,7 @@ def _open_by_scanning(path: Path) -> Recording:
                     start = record.log_time if start is None else min(start, record.log_time)
                     end = record.log_time if end is None else max(end, record.log_time)
                     if topic in (layout.FRAMES.topic, layout.MARKERS.topic):
-                        records.append((topic, json.loads(record.data)))
+                        records.append((topic, record.log_time, json.loads(record.data)))
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
         except (McapError, struct.error, ValueError, EOFError):
@@ -232,11 +241,11 @@ def _open_by_scanning(path: Path) -> Recording:
 
 # ---- message access ----
 def _iter_topic_messages(rec: Recording, topic: str):
-    """The JSON messages of one topic, in log-time order, parsing nothing else."""
+    """(log_time, JSON message) of one topic, in log-time order, parsing nothing else."""
     if rec._records is not None:
-        for t, msg in rec._records:
+        for t, log_time, msg in rec._records:
             if t == topic:
-                yield msg
+                yield log_time, msg
         return
     summary, ids = rec._index
     channel_id = ids.get(topic)
@@ -250,20 +259,21 @@ def _iter_topic_messages(rec: Recording, topic: str):
             index_offset = chunk.message_index_offsets.get(channel_id)
             if index_offset is None:
                 continue
-            offsets = _message_offsets(f, index_offset)
+            entries = _message_index(f, index_offset)
             records = _chunk_records(f, chunk, decompressor)
-            for offset in offsets:
+            for log_time, offset in entries:
                 (length,) = struct.unpack_from("<Q", records, offset + 1)
-                yield json.loads(records[offset + 31 : offset + 9 + length])
+                yield log_time, json.loads(records[offset + 31 : offset + 9 + length])
 
 
-def _message_offsets(f, index_offset: int) -> list[int]:
+def _message_index(f, index_offset: int) -> list[tuple[int, int]]:
+    """(log_time, offset in the chunk's records) of one channel's messages, by log time."""
     f.seek(index_offset)
     opcode, _length = struct.unpack("<BQ", f.read(9))
     _channel, nbytes = struct.unpack("<HI", f.read(6))
     entries = np.frombuffer(f.read(nbytes), dtype="<u8").reshape(-1, 2)
     order = np.argsort(entries[:, 0], kind="stable")
-    return entries[order, 1].tolist()
+    return [tuple(e) for e in entries[order].tolist()]
 
 
 def _chunk_records(f, chunk, decompressor) -> bytes:

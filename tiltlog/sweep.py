@@ -88,3 +88,8 @@ def kalman_grid(q: str | None, q_bias: str | None, r: str | None) -> tuple[Kalma
 def config_label(config: KalmanConfig) -> str:
     """A short stable label, also the replay topic's name: q=0.001,qb=0.003,r=0.03."""
     return f"q={config.q_angle:.6g},qb={config.q_bias:.6g},r={config.r_measure:.6g}"
+
+
+def split_names(text: str) -> tuple[str, ...]:
+    """'kalman, complementary' -> ('kalman', 'complementary')."""
+    return tuple(part.strip() for part in text.split(",") if part.strip())

@@ -1,0 +1,90 @@
+"""`tiltlog replay` end to end: files in, report and optional MCAP / CSV out.
+
+The CLI parses options into a ReplayRequest and calls run_replay(); everything here is
+library code usable from scripts and tests.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from tiltlog.errors import TiltlogError
+from tiltlog.progress import progress
+from tiltlog.reader import open_recording
+from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
+from tiltlog.replay_output import series_columns, write_replay_mcap
+from tiltlog.replay_report import format_results, results_json
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplayRequest:
+    files: tuple[Path, ...]
+    options: ReplayOptions
+    as_json: bool = False
+    mcap_out: Path | None = None
+    csv_out: Path | None = None
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class ReplayRun:
+    results: tuple[TrialResult, ...]
+    written: tuple[Path, ...]
+
+    def report(self, as_json: bool) -> str:
+        if as_json:
+            return json.dumps(results_json(self.results), indent=2)
+        text = format_results(self.results)
+        if self.written:
+            text += "\n\nWrote " + ", ".join(str(p) for p in self.written)
+        return text
+
+
+def _targets(out: Path | None, files: tuple[Path, ...], suffix: str, force: bool) -> list:
+    """One output per input: `out` itself for one file, `out/<stem>-replay<suffix>` for several."""
+    if out is None:
+        return [None] * len(files)
+    if len(files) == 1 and not out.is_dir():
+        targets = [out]
+    else:
+        if not out.is_dir():
+            raise TiltlogError(
+                f"With several recordings, {out} must be an existing folder to write one "
+                f"{suffix} file per recording into."
+            )
+        targets = [out / f"{f.stem}-replay{suffix}" for f in files]
+    for target in targets:
+        if target.exists() and not force:
+            raise TiltlogError(f"{target} already exists; choose another name or add --force.")
+        if not target.parent.exists():
+            raise TiltlogError(f"The folder {target.parent} does not exist; create it first.")
+    return targets
+
+
+def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> ReplayRun:
+    if not request.files:
+        raise TiltlogError("Give at least one recording to replay.")
+    mcaps = _targets(request.mcap_out, request.files, ".mcap", request.force)
+    csvs = _targets(request.csv_out, request.files, ".csv", request.force)
+    results, written = [], []
+    show = sys.stderr.isatty() if show_progress is None else show_progress
+    with progress("replaying", total=len(request.files), enabled=show) as step:
+        for path, mcap_out, csv_out in zip(request.files, mcaps, csvs):
+            recording = open_recording(path)
+            inputs = prepare(recording)
+            result = replay_recording(inputs, request.options)
+            results.append(result)
+            if mcap_out is not None:
+                write_replay_mcap(recording, result, mcap_out)
+                written.append(mcap_out)
+            if csv_out is not None:
+                from tiltlog.export import write_series_csv
+
+                truth = inputs.truth
+                write_series_csv(csv_out, series_columns(result, truth))
+                written.append(csv_out)
+            step()
+    return ReplayRun(tuple(results), tuple(written))
