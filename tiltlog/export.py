@@ -1,0 +1,288 @@
+"""`tiltlog export FILE --csv OUT`: a recording as one table, one row per sample, for R.
+
+Every value is derived from the lossless `/imu/frames` samples (the raw counts and the board's
+scale factors and calibrated bias, via tiltlog.units), never from the rounded JSON topics. The
+gyro-integrated angle is computed exactly as the recorder computes `/tilt.angle_gyro_deg`:
+the bias-corrected rate integrated over device-time steps, restarted at the accelerometer angle
+at the first sample of each board boot; so the two agree (to rounding, about 1e-12°).
+
+Columns (docs/export.md), time first; the groups `--topics` selects are marked:
+
+    time_s                                        device seconds since the first sample
+    accel_{x,y,z}_g gyro_{x,y,z}_dps temperature_c   imu
+    angle_acc_deg angle_gyro_deg angle_board_kalman_deg gyro_rate_dps   tilt
+    truth_angle_deg truth_rate_dps                 truth (simulated recordings)
+    reference_angle_deg marker                     markers
+    raw_ax … raw_gz t_us                           imu (the counts as the MPU6050 sent them)
+    seq boot                                       always: which frame, which board boot
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tiltlog import layout, units
+from tiltlog.csv_out import check_output_path, write_series_csv
+from tiltlog.errors import TiltlogError
+from tiltlog.filters import gyro_integrated_angle
+from tiltlog.reader import Recording, open_recording
+
+__all__ = [
+    "ExportError",
+    "ExportOptions",
+    "ExportResult",
+    "GROUPS",
+    "build_table",
+    "column_decimals",
+    "export_csv",
+    "write_series_csv",
+]
+
+RAW_NAMES = ("raw_ax", "raw_ay", "raw_az", "raw_temp", "raw_gx", "raw_gy", "raw_gz")
+IMU_COLUMNS = (
+    "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
+    "temperature_c",
+)  # fmt: skip
+TILT_COLUMNS = ("angle_acc_deg", "angle_gyro_deg", "angle_board_kalman_deg", "gyro_rate_dps")
+TRUTH_COLUMNS = ("truth_angle_deg", "truth_rate_dps")
+MARKER_COLUMNS = ("reference_angle_deg", "marker")
+RAW_COLUMNS = (*RAW_NAMES, "t_us")
+ALWAYS_COLUMNS = ("seq", "boot")
+
+# Column groups, in output order, and the recording topics that name them.
+GROUPS = ("imu", "tilt", "truth", "markers")
+_TOPIC_GROUPS = {
+    layout.IMU.topic: "imu",
+    layout.TILT.topic: "tilt",
+    layout.TRUTH.topic: "truth",
+    layout.MARKERS.topic: "markers",
+}
+
+# Decimals written per column: time to the nanosecond; values computed in float64 from the raw
+# counts to 1e-9 (far below one count: 6e-5 g, 0.008 °/s); float32 values (the board's angle,
+# the simulator's truth) to 1e-6, all a float32 near 100° resolves.
+_DECIMALS = {
+    "time_s": 9,
+    "temperature_c": 6,
+    "angle_board_kalman_deg": 6,
+    "truth_angle_deg": 6,
+    "truth_rate_dps": 6,
+    "reference_angle_deg": 6,
+}
+
+
+class ExportError(TiltlogError):
+    """An export that cannot be made as asked: unknown topics, a range outside the file."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportOptions:
+    """What to export. topics: group names or topic names (None: every group with data)."""
+
+    topics: tuple[str, ...] | None = None
+    start_s: float | None = None  # device seconds since the first sample, inclusive
+    end_s: float | None = None  # inclusive
+    force: bool = False  # overwrite an existing output file
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    path: Path
+    rows: int
+    columns: tuple[str, ...]
+
+
+def export_csv(
+    source: Path | str, out: Path | str, *, options: ExportOptions = ExportOptions()
+) -> ExportResult:
+    """Writes the recording at source as one CSV table at out (see the module docstring)."""
+    # Check the output first: a wrong path should not cost reading an hour of samples.
+    out = check_output_path(out, force=options.force)
+    table = build_table(open_recording(source), options=options)
+    rows = write_series_csv(
+        out,
+        {name: table[name].to_numpy() for name in table.columns},
+        decimals=column_decimals(),
+        force=options.force,
+    )
+    return ExportResult(out, rows, tuple(table.columns))
+
+
+def column_decimals() -> dict[str, int]:
+    """Decimals per column name, for write_series_csv (others: csv_out.DEFAULT_DECIMALS)."""
+    return dict(_DECIMALS)
+
+
+def build_table(recording: Recording, *, options: ExportOptions = ExportOptions()) -> pd.DataFrame:
+    """One row per sample of the chosen time range, columns of the chosen groups."""
+    samples = recording.load_samples()  # first: a foreign MCAP is told it has no samples
+    device = recording.require_device()
+    truth = recording.load_truth()
+    markers = recording.load_markers()
+    holds = _session_holds(recording)
+    groups = _resolve_groups(
+        options.topics,
+        has_data={"truth": truth is not None, "markers": bool(markers or holds)},
+    )
+    time_ns = samples.device_time_ns
+    time_s = time_ns / 1e9  # correctly rounded: the nearest double to the device time
+    lo, hi = _row_range(time_s, options.start_s, options.end_s, recording)
+    raw = samples.raw
+    cols: dict[str, np.ndarray] = {"time_s": time_s}
+    if "imu" in groups:
+        block = np.hstack(
+            [
+                units.accel_g(raw, device),
+                units.gyro_dps(raw, device),
+                units.temperature_c(raw)[:, None],
+            ]
+        )
+        cols.update(zip(IMU_COLUMNS, block.T, strict=True))
+    if "tilt" in groups:
+        acc = units.acc_angle_deg(raw, device)
+        rate = units.tilt_rate_dps(raw, device)
+        cols["angle_acc_deg"] = acc
+        cols["angle_gyro_deg"] = gyro_angle(time_ns, samples.boot, acc, rate)
+        cols["angle_board_kalman_deg"] = samples.board_angle.astype(np.float64)
+        cols["gyro_rate_dps"] = rate
+    if "truth" in groups:
+        cols["truth_angle_deg"], cols["truth_rate_dps"] = _truth_columns(time_ns, truth)
+    if "markers" in groups:
+        cols["reference_angle_deg"] = _reference_column(time_s, markers, holds)
+        cols["marker"] = _marker_column(time_s, markers)
+    if "imu" in groups:
+        cols.update(zip(RAW_NAMES, raw.T, strict=True))
+        cols["t_us"] = samples.t_us
+    cols["seq"] = samples.seq
+    cols["boot"] = samples.boot
+    return pd.DataFrame({name: values[lo:hi] for name, values in cols.items()})
+
+
+def gyro_angle(
+    time_ns: np.ndarray, boot: np.ndarray, acc_angle: np.ndarray, rate: np.ndarray
+) -> np.ndarray:
+    """The recorder's /tilt angle_gyro_deg: per boot, from its first accelerometer angle.
+
+    A reset restarts the board's clock and calibration, so integrating across it would carry
+    a meaningless step; the recorder restarts there too.
+    """
+    out = np.empty(len(time_ns))
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(boot)) + 1, [len(time_ns)]))
+    for lo, hi in zip(starts[:-1], starts[1:], strict=True):
+        t = time_ns[lo:hi]
+        dt = np.diff(t, prepend=t[0]) * 1e-9  # as the recorder: integer ns, then seconds
+        out[lo:hi] = gyro_integrated_angle(rate[lo:hi], dt, initial_angle=float(acc_angle[lo]))
+    return out
+
+
+def _resolve_groups(topics: tuple[str, ...] | None, *, has_data: dict[str, bool]) -> set[str]:
+    """Group names from --topics; by default every group the recording has data for."""
+    if topics is None:
+        return {g for g in GROUPS if has_data.get(g, True)}
+    chosen = set()
+    for name in topics:
+        key = name.strip()
+        group = _TOPIC_GROUPS.get(key, key if key in GROUPS else None)
+        if group is None:
+            valid = ", ".join(f"{t} ({g})" for t, g in _TOPIC_GROUPS.items())
+            raise ExportError(f"Unknown topic {name!r} for export; choose from {valid}.")
+        chosen.add(group)
+    if not chosen:
+        raise ExportError(f"No topics given; choose from {', '.join(_TOPIC_GROUPS)}.")
+    return chosen
+
+
+def _row_range(
+    time_s: np.ndarray, start: float | None, end: float | None, recording: Recording
+) -> tuple[int, int]:
+    """Rows with start <= time_s <= end, after checking the range lies within the recording."""
+    duration = float(time_s[-1])
+    where = f"{recording.path} lasts {duration:.3f} s"
+    for label, value in (("start", start), ("end", end)):
+        if value is not None and not np.isfinite(value):
+            raise ExportError(f"The {label} time must be a number of seconds, not {value}.")
+    if start is not None and not 0 <= start <= duration:
+        raise ExportError(f"The start time {start:g} s is outside the recording: {where}.")
+    if end is not None and not 0 <= end <= duration:
+        raise ExportError(f"The end time {end:g} s is outside the recording: {where}.")
+    if start is not None and end is not None and not start < end:
+        raise ExportError(f"The start time {start:g} s must be before the end time {end:g} s.")
+    lo = 0 if start is None else int(np.searchsorted(time_s, start, side="left"))
+    hi = len(time_s) if end is None else int(np.searchsorted(time_s, end, side="right"))
+    if hi <= lo:
+        raise ExportError(f"There are no samples between {start:g} s and {end:g} s ({where}).")
+    return lo, hi
+
+
+def _truth_columns(time_ns: np.ndarray, truth) -> tuple[np.ndarray, np.ndarray]:
+    """The TRUTH frame of each sample (same device time), NaN where it was lost or absent."""
+    angle = np.full(len(time_ns), np.nan)
+    rate = np.full(len(time_ns), np.nan)
+    if truth is None or not len(truth.device_time_ns):
+        return angle, rate
+    idx = np.searchsorted(time_ns, truth.device_time_ns)
+    ok = idx < len(time_ns)
+    ok[ok] = time_ns[idx[ok]] == truth.device_time_ns[ok]
+    angle[idx[ok]] = truth.angle_deg[ok]
+    rate[idx[ok]] = truth.rate_dps[ok]
+    return angle, rate
+
+
+def _nearest_rows(time_s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    right = np.clip(np.searchsorted(time_s, t), 0, len(time_s) - 1)
+    left = np.clip(right - 1, 0, len(time_s) - 1)
+    return np.where(np.abs(time_s[left] - t) <= np.abs(time_s[right] - t), left, right)
+
+
+def _marker_column(time_s: np.ndarray, markers) -> np.ndarray:
+    """Each marker's label on the sample nearest its time (labels sharing a row joined by ;)."""
+    out = np.full(len(time_s), None, dtype=object)
+    if markers:
+        rows = _nearest_rows(time_s, np.array([m.device_time_s for m in markers]))
+        for row, marker in zip(rows, markers, strict=True):
+            out[row] = marker.label if out[row] is None else f"{out[row]}; {marker.label}"
+    return out
+
+
+def _reference_column(time_s: np.ndarray, markers, holds) -> np.ndarray:
+    """The reference angle in force at each sample, as replay's metrics see it.
+
+    The simulator's holds when the session has them (the reference inside each hold, NA
+    between); else each marker with a reference angle sets it from its sample on, until the
+    next such marker. A marker without an angle (a note) leaves it unchanged.
+    """
+    ref = np.full(len(time_s), np.nan)
+    if holds:
+        for start, end, angle in holds:
+            if angle is not None:
+                ref[(time_s >= start) & (time_s < end)] = angle
+        return ref
+    with_angle = [m for m in markers if m.reference_angle_deg is not None]
+    if not with_angle:
+        return ref
+    rows = _nearest_rows(time_s, np.array([m.device_time_s for m in with_angle]))
+    for row, marker in zip(rows, with_angle, strict=True):
+        ref[row] = marker.reference_angle_deg  # in time order: a later one on a row wins
+    last_set = np.maximum.accumulate(np.where(np.isnan(ref), -1, np.arange(len(ref))))
+    return np.where(last_set >= 0, ref[np.maximum(last_set, 0)], np.nan)
+
+
+def _session_holds(recording: Recording) -> list[tuple[float, float, float | None]]:
+    """Holds a simulated session lists in its metadata (as replay reads them), else none."""
+    text = recording.session.get("holds", "")
+    if not text:
+        return []
+    try:
+        return [
+            (float(h[0]), float(h[1]), None if h[2] is None else float(h[2]))
+            for h in json.loads(text)
+        ]
+    except (ValueError, TypeError, IndexError) as err:
+        raise ExportError(
+            f"{recording.path} has damaged hold metadata ({err}); it was not written by tiltlog."
+        ) from err
