@@ -4,7 +4,8 @@ Every value is derived from the lossless `/imu/frames` samples (the raw counts a
 scale factors and calibrated bias, via tiltlog.units), never from the rounded JSON topics. The
 gyro-integrated angle is computed exactly as the recorder computes `/tilt.angle_gyro_deg`:
 the bias-corrected rate integrated over device-time steps, restarted at the accelerometer angle
-at the first sample of each board boot; so the two agree (to rounding, about 1e-12°).
+at the first sample of each board boot; so the two agree to the 9 significant digits /tilt
+stores (tests/test_export.py checks every row).
 
 Columns (docs/export.md), time first; the groups `--topics` selects are marked:
 
