@@ -195,6 +195,57 @@ def replay(
     typer.echo(run.report(json_out))
 
 
+@app.command()
+def tune(
+    files: Annotated[list[Path], typer.Argument(help="Recordings to tune on (trials).")],
+    objective: Annotated[
+        str,
+        typer.Option(
+            help="truth (least RMSE vs the simulator's truth), reference (least "
+            "hold error vs reference angles), or noise (least noise within "
+            "--max-settling)."
+        ),
+    ] = "noise",
+    max_settling: Annotated[
+        float, typer.Option(help="For --objective noise: the slowest response allowed, s.")
+    ] = 1.0,
+    q: QOpt = None,
+    q_bias: QBiasOpt = None,
+    r: ROpt = None,
+    top: Annotated[int, typer.Option(help="How many of the best to list.")] = 10,
+) -> None:
+    """Search the Kalman configuration space; print the best and the trade-off."""
+    from tiltlog.tune import TuneOptions, format_tune
+    from tiltlog.tune import tune as run_tune
+
+    options = TuneOptions(objective=objective, max_settling_s=max_settling, q=q, q_bias=q_bias, r=r)
+    result = run_tune(list(files), options, show_progress=sys.stderr.isatty())
+    typer.echo(format_tune(result, top=top))
+
+
+@app.command()
+def export(
+    file: Annotated[Path, typer.Argument(help="A tiltlog MCAP recording.")],
+    csv: Annotated[Path, typer.Option(help="The CSV file to write (R: read.csv()).")],
+    topics: Annotated[
+        str | None,
+        typer.Option(help="Column groups: imu, tilt, truth, markers (default: all with data)."),
+    ] = None,
+    start: Annotated[float | None, typer.Option(help="From this many seconds in.")] = None,
+    end: Annotated[float | None, typer.Option(help="Up to this many seconds in.")] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing CSV file.")] = False,
+) -> None:
+    """Write a recording as one merged CSV table: time in seconds first, units in the names."""
+    from tiltlog.export import ExportOptions, export_csv
+    from tiltlog.sweep import split_names
+
+    options = ExportOptions(
+        topics=split_names(topics) if topics else None, start_s=start, end_s=end, force=force
+    )
+    result = export_csv(file, csv, options=options)
+    typer.echo(f"Wrote {result.rows} rows × {len(result.columns)} columns to {result.path}")
+
+
 # ---- firmware ----
 @firmware_app.command("install")
 def firmware_install(

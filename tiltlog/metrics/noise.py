@@ -98,18 +98,55 @@ def kalman_convergence(
     )
 
 
+def _steady_gain(step, qa, qb, r):
+    """(K0, K1) of the steady filter: iterate its own covariance update (Riccati recursion)."""
+    p00 = p01 = p10 = p11 = 0.0
+    k0 = k1 = 0.0
+    for _ in range(100_000):  # converges in a few thousand steps
+        # predict: F P Fᵀ + Q with F = [[1, -dt], [0, 1]], Q = diag(qa, qb) (already · dt)
+        a00 = p00 - step * (p01 + p10) + step * step * p11 + qa
+        a01 = p01 - step * p11
+        a10 = p10 - step * p11
+        a11 = p11 + qb
+        k0 = a00 / (a00 + r)
+        k1 = a10 / (a00 + r)
+        n00 = a00 - k0 * a00
+        n01 = a01 - k0 * a01
+        n10 = a10 - k1 * a00
+        n11 = a11 - k1 * a01
+        done = (
+            abs(n00 - p00) <= 1e-12 * abs(n00)
+            and abs(n01 - p01) <= 1e-12 * abs(n01)
+            and abs(n10 - p10) <= 1e-12 * abs(n10)
+            and abs(n11 - p11) <= 1e-12 * abs(n11)
+        )
+        p00, p01, p10, p11 = n00, n01, n10, n11
+        if done:
+            break
+    return k0, k1
+
+
+_compiled_steady_gain = None
+
+
+def _steady_gain_fn():
+    """numba-compiled when available (a tune runs this for hundreds of configurations)."""
+    global _compiled_steady_gain
+    if _compiled_steady_gain is None:
+        try:
+            import numba
+        except ImportError:
+            return _steady_gain
+        _compiled_steady_gain = numba.njit(cache=True)(_steady_gain)
+    return _compiled_steady_gain
+
+
 def _decay_samples(step: float, config: KalmanConfig, tolerance: float) -> int:
     """Samples for the slowest mode of the steady closed loop (I − K H) F to reach tolerance."""
+    k0, k1 = _steady_gain_fn()(
+        float(step), config.q_angle * step, config.q_bias * step, float(config.r_measure)
+    )
     transition = np.array([[1.0, -step], [0.0, 1.0]])
-    process = np.diag([config.q_angle * step, config.q_bias * step])
-    covariance = np.zeros((2, 2))
-    for _ in range(100_000):  # the Riccati recursion converges in a few thousand steps
-        predicted = transition @ covariance @ transition.T + process
-        gain = predicted[:, 0] / (predicted[0, 0] + config.r_measure)
-        updated = predicted - np.outer(gain, predicted[0])
-        if np.allclose(updated, covariance, rtol=1e-12, atol=0.0):
-            break
-        covariance = updated
-    closed_loop = (np.eye(2) - np.outer(gain, [1.0, 0.0])) @ transition
+    closed_loop = (np.eye(2) - np.outer([k0, k1], [1.0, 0.0])) @ transition
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop))))
     return int(math.ceil(math.log(tolerance) / math.log(radius))) if 0 < radius < 1 else 0
