@@ -47,24 +47,28 @@ def write_replay_mcap(recording: Recording, result: TrialResult, path: Path) -> 
         writer = McapWriter(
             out, profile=layout.PROFILE, library=f"{layout.LIBRARY_PREFIX} {__version__} replay"
         )
+        ids: dict[int, int] = {}
+        schema_ids: dict[int, int] = {}
+
+        def register(schema, channel) -> None:
+            if schema is not None and schema.id not in schema_ids:
+                schema_ids[schema.id] = writer.add_schema(schema.name, schema.encoding, schema.data)
+            ids[channel.id] = writer.add_channel(
+                channel.topic,
+                channel.message_encoding,
+                schema_ids.get(channel.schema_id, 0),
+                dict(channel.metadata),
+            )
+
+        for schema, channel in _original_channels(recording):
+            register(schema, channel)  # every channel, also those without messages
         replay_ids = _replay_channels(writer, result)
         for name, meta in _metadata(recording).items():
             writer.add_metadata(name, meta)
         writer.add_metadata(layout.META_REPLAY, _replay_metadata(recording, result))
-        ids: dict[int, int] = {}
-        schema_ids: dict[int, int] = {}
         for schema, channel, message in _original_messages(recording):
             if channel.id not in ids:
-                if schema is not None and schema.id not in schema_ids:
-                    schema_ids[schema.id] = writer.add_schema(
-                        schema.name, schema.encoding, schema.data
-                    )
-                ids[channel.id] = writer.add_channel(
-                    channel.topic,
-                    channel.message_encoding,
-                    schema_ids.get(channel.schema_id, 0),
-                    dict(channel.metadata),
-                )
+                register(schema, channel)
             writer.add_message(
                 ids[channel.id],
                 message.log_time,
@@ -82,6 +86,17 @@ def write_replay_mcap(recording: Recording, result: TrialResult, path: Path) -> 
             copied += len(body)
         writer.finish()
     return copied
+
+
+def _original_channels(recording: Recording):
+    """(schema, channel) of every channel in an indexed file's summary (none if recovered)."""
+    if recording.recovered:
+        return []
+    from mcap.reader import make_reader
+
+    with recording.path.open("rb") as src:
+        summary = make_reader(src).get_summary()
+    return [(summary.schemas.get(ch.schema_id), ch) for _, ch in sorted(summary.channels.items())]
 
 
 def _original_messages(recording: Recording):

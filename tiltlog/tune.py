@@ -113,13 +113,11 @@ def _score_trial(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> dic
             noise[i] = response[i] = np.inf
         else:
             noise[i] = noise_stats(angle, start_index=settled.index).std_iqr
-        if not np.isfinite(noise[i]):
-            pass
-        elif has_steps:
-            steps = _steps(inputs, angle, step_holds)
-            response[i] = np.mean(steps) if steps else np.inf
-        else:
-            response[i] = inputs.t[min(settled.index, len(angle) - 1)]
+            if has_steps:
+                steps = _steps(inputs, angle, step_holds)
+                response[i] = np.mean(steps) if steps else np.inf
+            else:
+                response[i] = inputs.t[settled.index]
         if inputs.truth is not None:
             rmse[i] = against_truth(inputs.t, angle, inputs.truth).rmse_deg
         if step_holds:

@@ -1,0 +1,183 @@
+"""Replay over recordings made from protocol streams: sweeps, outputs, board reproduction."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.realclients import check_mcap
+from tests.streams_for_recording import board_stream
+from tests.test_export import _check_in_r
+from tests.test_recording_writer import record_bytes
+from tiltlog import layout
+from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.firmware import binary_protocol as bp
+from tiltlog.firmware.kalman import Kalman
+from tiltlog.reader import open_recording
+from tiltlog.replay import ReplayOptions, prepare, replay_recording
+from tiltlog.replay_report import format_results, results_json
+from tiltlog.replay_run import ReplayRequest, run_replay
+from tiltlog.session import Session
+from tiltlog.sweep import kalman_grid
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("rec")
+    paths = []
+    for trial in (1, 2, 3):
+        data, _ = board_stream(1500, truth=True, angle_deg=10.0 * trial)
+        path = folder / f"static-{trial}.mcap"
+        record_bytes(path, data, session=Session(experiment="static", trial=trial))
+        paths.append(path)
+    return paths
+
+
+def test_a_sweep_equals_single_runs(recordings):
+    inputs = prepare(open_recording(recordings[0]))
+    grid = kalman_grid("0.0005,0.001,0.004", "0.003,0.01", None)
+    sweep = replay_recording(inputs, ReplayOptions(configs=grid))
+    assert len(sweep.labels) == 6
+    for label, config in zip(sweep.labels, grid):
+        single = replay_recording(inputs, ReplayOptions(configs=(config,)))
+        assert np.array_equal(single.estimates["kalman"], sweep.estimates[label])
+    # every estimate of a sweep is scored over one window: from the slowest one's convergence
+    starts = {stats.start_index for stats in sweep.metrics["noise"].values()}
+    assert len(starts) == 1
+
+
+def test_static_metrics_and_truth_are_reported_per_estimate(recordings):
+    result = replay_recording(prepare(open_recording(recordings[1])))
+    noise = result.metrics["noise"]
+    assert set(noise) == {"acc", "gyro", "board", "kalman"}
+    # the stream's acc angle wobbles by ±2 counts of 16384: tiny but non-zero noise
+    assert 0 < noise["acc"].std_iqr < 0.02
+    assert noise["kalman"].std_iqr < noise["acc"].std_iqr  # the filter smooths
+    truth = result.metrics["truth"]["kalman"]
+    assert truth.rmse_deg < 0.05  # the stream's truth is its nominal 20°
+
+
+def test_board_reproduction_is_exact_for_the_board_filter(tmp_path):
+    """A stream whose angles come from the firmware's own filter is reproduced bit for bit."""
+    enc = bp.Encoder()
+    hello = dict(__import__("tests.streams_for_recording", fromlist=["HELLO"]).HELLO)
+    out = bytearray(enc.hello(hello))
+    rng = np.random.default_rng(4)
+    filt = Kalman(
+        np.float32(hello["q_angle"]), np.float32(hello["q_bias"]), np.float32(hello["r_measure"])
+    )
+    import math
+    import struct
+
+    t = 5000
+    for k in range(800):
+        ay = int(8000 + rng.integers(-30, 30))
+        az = int(14000 + rng.integers(-30, 30))
+        gx = int(12 + rng.integers(-5, 5))
+        raw = struct.pack(bp.RAW_FMT, 0, ay, az, -1000, gx, 0, 0)
+        acc = np.float32(math.degrees(math.atan2(np.float32(ay), np.float32(az))))
+        acc = np.arctan2(np.float32(ay), np.float32(az)) * (np.float32(180.0) / np.float32(math.pi))
+        rate = (np.float32(1) * (np.float32(gx) - np.float32(hello["gyro_bias_x"]))) / np.float32(
+            hello["gyro_lsb_per_dps"]
+        )
+        if k == 0:
+            filt.reset(acc)
+            angle = acc
+        else:
+            angle = filt.update(acc, rate, np.float32(10000) / np.float32(1_000_000.0))
+        out += enc.sample(t, raw, float(angle))
+        t += 10000
+    path = tmp_path / "board.mcap"
+    record_bytes(path, bytes(out))
+    match = replay_recording(prepare(open_recording(path))).board_match
+    assert match.compared == 800
+    assert match.identical == 800, match.sentence()
+    assert match.max_abs_diff_deg == 0.0
+
+
+def test_trials_are_summarised_beside_the_study(recordings):
+    run = run_replay(
+        ReplayRequest(files=tuple(recordings), options=ReplayOptions()), show_progress=False
+    )
+    text = run.report(as_json=False)
+    assert "Experiment 1 — static, short: 3 trials" in text
+    assert "trial 3" in text and "study" in text and "0.192" in text
+    data = json.loads(run.report(as_json=True))
+    assert [t["trial"] for t in data["trials"]] == [1, 2, 3]
+    assert data["trials"][0]["kalman"][0]["q_angle"] == 0.001
+    assert data["study"]["static"]["kalman"] == 0.075
+    assert format_results(run.results) == text
+    assert results_json(run.results) == data
+
+
+def test_replayed_mcap_has_the_original_topics_and_one_per_configuration(recordings, tmp_path):
+    out = tmp_path / "replayed.mcap"
+    options = ReplayOptions(
+        configs=kalman_grid("0.001,0.01", None, None), filters=("kalman", "complementary")
+    )
+    run_replay(
+        ReplayRequest(files=(recordings[0],), options=options, mcap_out=out), show_progress=False
+    )
+    report = check_mcap(out)  # Foxglove's reader opens it; every message fits its schema
+    counts = open_recording(out).topic_counts
+    original = open_recording(recordings[0]).topic_counts
+    for topic, count in original.items():
+        assert counts[topic] == count  # every original channel, also the empty ones
+    assert counts["/replay/kalman_00"] == counts["/replay/kalman_01"] == 1500
+    assert counts["/replay/complementary"] == 1500
+    names = {m["name"] for m in report["metadata"]}
+    assert layout.META_REPLAY in names and layout.META_DEVICE in names
+    # the replayed file is itself a recording replay can read
+    again = open_recording(out)
+    assert len(again.load_samples()) == 1500
+
+
+def test_replay_csv_reads_in_r(recordings, tmp_path):
+    out = tmp_path / "series.csv"
+    run_replay(
+        ReplayRequest(files=(recordings[0],), options=ReplayOptions(), csv_out=out),
+        show_progress=False,
+    )
+    spec = [
+        ("time_s", "numeric", 0),
+        ("angle_acc_deg", "numeric", 0),
+        ("angle_gyro_deg", "numeric", 0),
+        ("angle_board_kalman_deg", "numeric", 0),
+        ("truth_angle_deg", "numeric", 0),
+        ("replay_kalman_deg", "numeric", 0),
+    ]
+    _check_in_r(out, spec, 1500)
+
+
+def test_outputs_for_several_files_need_a_folder_and_are_not_overwritten(recordings, tmp_path):
+    with pytest.raises(TiltlogError, match="must be an existing folder"):
+        run_replay(
+            ReplayRequest(
+                files=tuple(recordings), options=ReplayOptions(), mcap_out=tmp_path / "nofolder"
+            ),
+            show_progress=False,
+        )
+    existing = tmp_path / "x.mcap"
+    existing.write_bytes(b"keep me")
+    with pytest.raises(TiltlogError, match="already exists"):
+        run_replay(
+            ReplayRequest(files=(recordings[0],), options=ReplayOptions(), mcap_out=existing),
+            show_progress=False,
+        )
+    assert existing.read_bytes() == b"keep me"
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(ConfigError, match="Unknown filter"):
+        ReplayOptions(filters=("ekf",))
+    with pytest.raises(ConfigError, match="alpha"):
+        ReplayOptions(alpha=1.5)
+
+
+def test_a_metric_that_needs_reference_angles_says_so(recordings):
+    inputs = prepare(open_recording(recordings[0]))
+    result = replay_recording(inputs, ReplayOptions(metrics=("accuracy",)))
+    text = format_results([result])
+    assert "no holds with a reference angle" in text or "Accuracy" in text
