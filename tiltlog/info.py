@@ -12,7 +12,10 @@ from tiltlog.reader import Recording, open_recording
 def recording_facts(rec: Recording) -> dict:
     """Everything `info` reports, as plain data (the --json output)."""
     samples = rec.topic_counts.get(layout.IMU.topic, 0)
-    duration = (rec.end_ns - rec.start_ns) * 1e-9 if rec.end_ns > rec.start_ns else 0.0
+    if "duration_s" in rec.link_summary:  # device time, first to last sample
+        duration = float(rec.link_summary["duration_s"])
+    else:  # a file that was not closed: its messages' time span
+        duration = (rec.end_ns - rec.start_ns) * 1e-9 if rec.end_ns > rec.start_ns else 0.0
     # n samples span n-1 intervals
     rate = (samples - 1) / duration if duration > 0 and samples > 1 else 0.0
     facts = {
@@ -45,9 +48,13 @@ def format_facts(facts: dict) -> str:
             "flushed second was recovered."
         )
     session = facts["session"]
+    where = ""
+    if session.get("started_utc"):
+        where += f", started {session['started_utc']}"
+    if session.get("port"):
+        where += f" on {session['port']}"
     lines.append(
-        f"  session   {session.get('experiment', '?')}, trial {session.get('trial', '?')}, "
-        f"started {session.get('started_utc', '?')} on {session.get('port', '?')}"
+        f"  session   {session.get('experiment', '?')}, trial {session.get('trial', '?')}{where}"
     )
     if session.get("note"):
         lines.append(f"  note      {session['note']}")
@@ -75,9 +82,10 @@ def format_facts(facts: dict) -> str:
             f"±{device['gyro_range_dps']} °/s, DLPF {device['dlpf_cfg']}"
         )
         lines.append(f"  axes      {device['tilt_axes']}")
+        q_angle, q_bias, r = (float(device[k]) for k in ("q_angle", "q_bias", "r_measure"))
         lines.append(
-            f"  filter    Q_angle {device['q_angle']}, Q_bias {device['q_bias']}, "
-            f"R_measure {device['r_measure']} (on the board)"
+            f"  filter    Q_angle {q_angle:.6g}, Q_bias {q_bias:.6g}, R_measure {r:.6g} "
+            "(on the board)"
         )
     lines.append("  topics")
     for topic, count in facts["topics"].items():

@@ -32,12 +32,13 @@ class DiskFullError(TiltlogError):
     pass
 
 
-def link_summary(stats: LinkStats, samples: int) -> dict[str, str]:
+def link_summary(stats: LinkStats, samples: int, duration_s: float) -> dict[str, str]:
     """The link counters as the tiltlog.link_summary metadata record (all text)."""
     expected = stats.frames_ok + stats.frames_lost
     loss = 100.0 * stats.frames_lost / expected if expected else 0.0
     return {
         "samples": str(samples),
+        "duration_s": repr(duration_s),  # device time from the first to the last sample
         "frames_ok": str(stats.frames_ok),
         "frames_lost": str(stats.frames_lost),
         "sequence_gaps": str(stats.seq_gaps),
@@ -371,7 +372,8 @@ class RecordingWriter:
                 self._mcap.add_metadata(layout.META_DEVICE, self.device.to_metadata())
             if stats is not None:
                 self._mcap.add_metadata(
-                    layout.META_LINK_SUMMARY, link_summary(stats, self.samples_written)
+                    layout.META_LINK_SUMMARY,
+                    link_summary(stats, self.samples_written, self.duration_s),
                 )
             self._mcap.finish()
         except OSError as err:
