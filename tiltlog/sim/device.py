@@ -407,16 +407,21 @@ class SimulatedDevice:
                     phys._now_ns = t
                 if t >= event_ns and not postponed:
                     break
+                if freeze and not inbox and not fw.streaming:
+                    # Idle at max speed: skip the idle polls (they would only see no input)
+                    # so the next command is read at the same virtual time however the host
+                    # timed its reads.
+                    break
                 postponed = False
                 deadline = step()
                 now = phys._now_ns
                 wait = ((deadline - ((board.offset_us + now // 1_000) & _MASK) + _HALF)
                         & _MASK) - _HALF
                 t = (now // 1_000 + wait) * 1_000 if wait > 0 else now
-                if not fw.streaming and ((freeze and not inbox) or not fw.running):
+                if not fw.running:
                     break
             self._next_ns = t
-            if t > until_ns:
+            if t > until_ns or len(out) >= want:
                 return
             if not fw.running:
                 self._print(_REPL_BANNER)  # CMD_EXIT or Ctrl-C twice: main.py returns
@@ -525,7 +530,8 @@ class SimulatedDevice:
             return
         out = self._out
         # Each SAMPLE ends where its TRUTH begins: its seq and t_us are 28..22 bytes before.
-        first = pos[0] - _SFS
+        # (A SAMPLE that lost a byte is one shorter; its values come from _truth_fixed.)
+        first = max(0, pos[0] - _SFS)
         starts = np.array(pos) - (first + _SFS - 4)
         head = np.frombuffer(bytes(out[first : pos[-1]]), np.uint8)
         fields = head[starts[:, None] + np.arange(6)].copy()

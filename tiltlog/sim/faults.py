@@ -123,7 +123,7 @@ def parse_faults(text: str) -> FaultPlan:
             if not slash:
                 raise FaultSpecError(
                     f"The fault '{item}' needs a start and a length in seconds, "
-                    f"written as {name}:START/LENGTH (e.g. {name}:5/0.5)."
+                    f"written as {name}:START/LENGTH, for example {name}:5/0.5."
                 )
             spans[name].append((_number(item, start), _number(item, length, positive=True)))
     return FaultPlan(
