@@ -202,3 +202,12 @@ def test_realtime_speed_follows_the_wall_clock():
     assert 0.3 * 200 <= samples <= 0.5 * 200
     elapsed = (cap.column("t_us")[-1] - cap.column("t_us")[0]) * 1e-6
     assert 0.3 <= elapsed <= 0.45
+
+
+def test_ticks_can_start_near_the_wrap():
+    start = (1 << 30) - 1_000_000  # the wrap comes 1 s after power-on
+    cap = streaming(f"sim://static?rate=100&ticks_start={start}", 2)
+    t_us = cap.column("t_us")
+    assert t_us[0] > start and t_us[-1] < t_us[0]  # it wrapped
+    assert np.all(np.diff(cap.column("time_ns")) > 0)
+    assert cap.stats.resets == 0 and cap.stats.seq_gaps == 0

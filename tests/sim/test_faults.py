@@ -174,3 +174,15 @@ def test_faults_are_reproducible_with_a_seed():
 def test_bp_constants_the_injector_relies_on():
     # Damage is applied after the header; a SAMPLE frame is what it damages.
     assert bp.HEADER_SIZE == 6 and bp.SAMPLE_FRAME_SIZE == 32
+
+
+def test_a_board_whose_sensor_never_answers_says_why_and_falls_back_to_the_repl():
+    port = open_sim("sim://static?faults=eio_at:0/5")
+    cap = Capture(port)
+    cap.feed(port.read(4096))
+    cap.feed(port.read(4096))
+    texts = [r.text for r in cap.events if type(r).__name__ == "TextLine"]
+    assert texts[0].startswith("tiltlog firmware: the I2C read of WHO_AM_I at address 0x68 failed")
+    assert texts[1] == "wiring (config.py): SDA GP4, SCL GP5 on I2C0"
+    assert texts[2].startswith("MicroPython v1.")
+    assert cap.stats.frames_ok == 0 and port.device.firmware is None

@@ -38,6 +38,7 @@ import numpy as np
 from serial import SerialException
 
 from tiltlog.firmware import binary_protocol as bp
+from tiltlog.firmware import config as fwconfig
 from tiltlog.firmware.main import Firmware
 from tiltlog.sim.clock import TICKS_PERIOD, VirtualClock, ticks_add, ticks_diff
 from tiltlog.sim.faults import Counter, FaultCounts, LinkInjector
@@ -364,7 +365,9 @@ class SimulatedDevice:
         except OSError as err:  # SensorError: the board prints why and falls back to the REPL
             self._print(b"tiltlog firmware: %s\r\n" % str(err.args[0] if err.args else err)
                         .encode())
-            self._print(b"wiring (config.py): SDA GP4, SCL GP5 on I2C0\r\n" + _REPL_BANNER)
+            wiring = "wiring (config.py): SDA GP%d, SCL GP%d on I2C%d\r\n" % (
+                fwconfig.SDA_PIN, fwconfig.SCL_PIN, fwconfig.I2C_ID)
+            self._print(wiring.encode() + _REPL_BANNER)
             return
         self.firmware = fw
         self._next_ns = self._phys.now_ns()
