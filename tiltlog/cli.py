@@ -88,7 +88,8 @@ def record(
         force=force,
         live=sys.stderr.isatty() if live is None else live,
     )
-    record_session(options)
+    result = record_session(options)
+    typer.echo(result.summary())
 
 
 @app.command()
@@ -102,15 +103,24 @@ def ports() -> None:
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def simulate(
     ctx: typer.Context,
-    scenario: Annotated[str, typer.Argument(help="static, long, angles, steps, wheel or file.")],
+    scenario: Annotated[
+        str, typer.Argument(help="static, long, angles, steps, wheel, or file (--path FILE.csv).")
+    ],
     output: Annotated[Path, typer.Option("--output", "-o", help="MCAP file to write.")],
     force: Annotated[bool, typer.Option(help="Overwrite an existing output file.")] = False,
     trial: Annotated[int, typer.Option(help="Trial number.")] = 1,
 ) -> None:
-    """Record from the simulated device at full speed (scenario options as --name value)."""
-    from tiltlog.record import simulate_to_file
+    """Record from the simulated device at full speed.
 
-    simulate_to_file(scenario, output, extra_args=list(ctx.args), force=force, trial=trial)
+    Scenario and device options follow as --name value, e.g. --seed 2 --rate 1000
+    --duration 60 --rpm 30 --faults bitflip:1 (all of them: docs/simulator.md).
+    """
+    from tiltlog.simulate import parse_scenario_args, simulate_to_file
+
+    result = simulate_to_file(
+        scenario, output, options=parse_scenario_args(list(ctx.args)), force=force, trial=trial
+    )
+    typer.echo(result.summary())
 
 
 @app.command()

@@ -24,7 +24,7 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.ports import open_port
 from tiltlog.recording_writer import LOG_INFO, LOG_WARNING, RecordingWriter
 from tiltlog.session import Session, check_output_path, default_output_path, utc_now_iso
-from tiltlog.stream import Ack, Error, Hello, StreamDecoder, TextLine
+from tiltlog.stream import Ack, Error, Hello, Reset, StreamDecoder, TextLine
 
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
@@ -51,7 +51,7 @@ class RecordOptions:
     ref_angles: tuple[float, ...] = ()
     force: bool = False
     live: bool = False
-    quiet: bool = False
+    holds: tuple[tuple[float, float, float], ...] = ()  # known holds (simulator)
 
 
 @dataclass
@@ -137,6 +137,7 @@ class _Link:
         self.text_seen: list[str] = []
         self.replies: dict[int, object] = {}
         self.hellos = 0
+        self.resets_to_handle = 0  # board resets seen: it idles again until told to stream
 
     def send(self, encoded: tuple[int, bytes]) -> int:
         seq, frame = encoded
@@ -164,6 +165,8 @@ class _Link:
                 self.replies[record.cmd_seq] = record
             elif isinstance(record, Hello):
                 self.hellos += 1
+            elif isinstance(record, Reset):
+                self.resets_to_handle += 1
             elif isinstance(record, TextLine) and len(self.text_seen) < 20:
                 self.text_seen.append(record.text)
         self.writer.handle(batch, now)
@@ -230,6 +233,7 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
         started_utc=utc_now_iso(),
         port=options.port,
         scenario=options.port if options.port.startswith("sim://") else "",
+        holds=options.holds,
     )
     if options.duration_s is not None and options.duration_s <= 0:
         raise TiltlogError(f"--duration must be positive, not {options.duration_s:g}.")
@@ -258,6 +262,7 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
 
 def _record(port, path, session, options, display, keys) -> RecordResult:
     writer = RecordingWriter(path, session)
+    writer.limit_s = options.duration_s
     link = _Link(port, writer)
     stop = _Stop()
     state = LiveState(path=path, port=options.port)
@@ -271,9 +276,7 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
         try:
             link.send(link.commands.stop())  # a board left streaming by an earlier session
             link.hello()
-            if options.rate_hz is not None:
-                link.command(link.commands.set_rate(options.rate_hz), f"set {options.rate_hz} Hz")
-            link.command(link.commands.start(), "start streaming")
+            _start_streaming(link, options)
             writer.log(LOG_INFO, f"recording started on {options.port}", "tiltlog", time.time_ns())
             _loop(link, writer, options, stop, state, started, display, keys)
         except Disconnected as err:
@@ -311,14 +314,27 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
     return result
 
 
+def _start_streaming(link: _Link, options: RecordOptions) -> None:
+    if options.rate_hz is not None:
+        link.command(link.commands.set_rate(options.rate_hz), f"set {options.rate_hz} Hz")
+    link.command(link.commands.start(), "start streaming")
+
+
 def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, keys) -> None:
     next_flush = time.monotonic() + layout.FLUSH_INTERVAL_S
     next_display = 0.0
     last_samples, last_rate_t = 0, time.monotonic()
     while stop.reason is None:
         link.pump()
+        if link.resets_to_handle:
+            # A reset board boots idle (new HELLO, seq 0): ask it to stream again.
+            link.resets_to_handle = 0
+            writer.log(
+                LOG_WARNING, "the board reset; asking it to stream again", "tiltlog", time.time_ns()
+            )
+            _start_streaming(link, options)
         now = time.monotonic()
-        if options.duration_s is not None and writer.duration_s >= options.duration_s:
+        if options.duration_s is not None and writer.seen_s >= options.duration_s:
             stop.request("the duration")
         if keys is not None:
             for label, angle in keys.markers():

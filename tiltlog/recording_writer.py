@@ -99,6 +99,10 @@ class RecordingWriter:
         self._pending_count = 0
         self._truth_encoder = bp.Encoder()
         self._closed = False
+        # The recording ends here (device seconds): later samples of the last read are not
+        # part of it. None: no limit.
+        self.limit_s: float | None = None
+        self.seen_s = 0.0  # device seconds of the latest sample received, kept or not
 
     # ---- time ----
     def _log_time(self, device_ns: int, host_ns: int) -> int:
@@ -169,6 +173,16 @@ class RecordingWriter:
         if self._offset_ns is None:
             self._first_time_ns = int(time_ns[0])
             self._offset_ns = host_ns
+        self.seen_s = float(self.device_seconds(time_ns[-1]))
+        if self.limit_s is not None:
+            keep = int(
+                np.searchsorted(time_ns, self._first_time_ns + self.limit_s * 1e9, side="right")
+            )
+            if keep < len(time_ns):
+                hi = lo + keep
+                if hi == lo:
+                    return
+                time_ns, raw, boots = time_ns[:keep], raw[:keep], boots[:keep]
         t_s = self.device_seconds(time_ns)
         log_times = (time_ns - self._first_time_ns + self._offset_ns).tolist()
         publish = [host_ns] * len(log_times)

@@ -12,7 +12,6 @@ Pure computation over arrays: no printing, no files written (see replay_output, 
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -168,9 +167,8 @@ def _align(sample_ns: np.ndarray, truth_ns: np.ndarray, angle: np.ndarray) -> np
 
 def _holds(recording: Recording, session: Session) -> tuple[Hold, ...]:
     """Holds known to the recording: the simulator's, else reference-angle markers."""
-    text = recording.session.get("holds", "")
-    if text:
-        return tuple(Hold(h[0], h[1], h[2]) for h in json.loads(text))
+    if session.holds:
+        return tuple(Hold(start, end, ref) for start, end, ref in session.holds)
     markers = [m for m in recording.load_markers() if m.reference_angle_deg is not None]
     holds = []
     for i, m in enumerate(markers):

@@ -1,0 +1,91 @@
+"""`tiltlog simulate`: a recording from the simulated device, at full speed, through the very
+path a real board's bytes take (sim:// port → decoder → recorder)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from urllib.parse import urlencode
+
+from tiltlog.errors import TiltlogError
+from tiltlog.record import RecordOptions, RecordResult, record_session
+
+# The study's experiment each scenario reproduces (a user's angle file is a free recording).
+EXPERIMENT_OF = {
+    "static": "static",
+    "long": "long",
+    "angles": "angles",
+    "steps": "steps",
+    "wheel": "wheel",
+    "file": "free",
+}
+
+
+def parse_scenario_args(args: list[str]) -> dict[str, str]:
+    """['--rpm', '30', '--seed=3'] -> {'rpm': '30', 'seed': '3'} (names as in sim:// URLs)."""
+    options: dict[str, str] = {}
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if not arg.startswith("--") or len(arg) == 2:
+            raise TiltlogError(
+                f"Unexpected argument {arg!r}; scenario options go as --name value, "
+                "e.g. --rpm 30 --seed 2."
+            )
+        name, _, value = arg[2:].partition("=")
+        if not _:
+            if i + 1 >= len(args):
+                raise TiltlogError(f"Option --{name} needs a value, e.g. --{name} 2.")
+            value = args[i + 1]
+            i += 1
+        options[name.replace("-", "_")] = value
+        i += 1
+    return options
+
+
+def scenario_url(scenario: str, options: dict[str, str], *, speed: str = "max") -> str:
+    query = {"speed": speed, **options}
+    return f"sim://{scenario}?{urlencode(query)}"
+
+
+def scenario_session_facts(scenario: str, options: dict[str, str]):
+    """(duration_s, reference angles, holds) the scenario knows; refuses bad options."""
+    from tiltlog.sim.url import parse_sim_url
+
+    sim = parse_sim_url(scenario_url(scenario, options))
+    from tiltlog.sim.scenarios import make_scenario
+
+    scen = make_scenario(sim.scenario, dict(sim.scenario_options))
+    holds = tuple((h.start_s, h.end_s, h.angle_deg) for h in scen.holds)
+    return scen.duration_s, tuple(scen.reference_angles_deg), holds
+
+
+def simulate_to_file(
+    scenario: str,
+    output: Path,
+    *,
+    options: dict[str, str] | None = None,
+    force: bool = False,
+    trial: int = 1,
+    note: str = "",
+) -> RecordResult:
+    """Records the whole scenario from the simulated device into `output`."""
+    options = dict(options or {})
+    if scenario not in EXPERIMENT_OF:
+        raise TiltlogError(
+            f"Unknown scenario {scenario!r}; choose one of {', '.join(EXPERIMENT_OF)}."
+        )
+    duration, references, holds = scenario_session_facts(scenario, options)
+    return record_session(
+        RecordOptions(
+            port=scenario_url(scenario, options),
+            output=output,
+            duration_s=duration,
+            experiment=EXPERIMENT_OF[scenario],
+            trial=trial,
+            note=note,
+            ref_angles=references,
+            holds=holds,
+            force=force,
+            live=False,
+        )
+    )
