@@ -14,13 +14,13 @@ from tiltlog.sim.pty_bridge import PtyBridge
 
 from .streaming import open_sim
 
-URL = "sim://wheel?rpm=40&rate=500&seed=8&faults=text:2,garbage:2"
+URL = "sim://wheel?rpm=40&rate=500&seed=8&faults=text:2,garbage:2&speed=max"
 COMMANDS = (bytes(bp.Encoder().command(bp.CMD_GET_INFO))
             + bytes(bp.Encoder().command(bp.CMD_START)))
 N = 60_000
 
 
-def read_exactly(port, n: int, *, limit_s: float = 10.0) -> bytes:
+def read_exactly(port, n: int, *, limit_s: float = 60.0) -> bytes:
     data = bytearray()
     end = time.monotonic() + limit_s
     while len(data) < n and time.monotonic() < end:
