@@ -222,7 +222,10 @@ class SimulatedDevice:
         self.board_clock = BoardClock(self._phys, start_us=options.ticks_start)
         self._i2c = _ReadTimer(self.hardware.i2c, self._phys)
         self._port = _BoardPort(self._board_write, self._board_read)
-        self._fw_config = {"sample_rate_hz": options.rate_hz} if options.rate_hz else None
+        fw_config = {"sample_rate_hz": options.rate_hz} if options.rate_hz else {}
+        if options.gyro_axis is not None:
+            fw_config["gyro_axis"] = options.gyro_axis  # e.g. the study's Exp 5 wrong axis
+        self._fw_config = fw_config or None
         self._uid = b"SIM" + struct.pack(">I", seed & 0xFFFFFFFF) + b"\x00"
 
         self._counts = Counter()

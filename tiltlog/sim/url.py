@@ -20,7 +20,7 @@ from tiltlog.sim.faults import FaultPlan, parse_faults
 from tiltlog.sim.scenarios import make_scenario
 
 SCHEME = "sim"
-DEVICE_OPTIONS = ("rate", "speed", "faults", "ticks_start")
+DEVICE_OPTIONS = ("rate", "speed", "faults", "ticks_start", "gyro_axis")
 
 
 class SimUrlError(TiltlogError, ValueError):
@@ -37,6 +37,7 @@ class SimOptions:
     speed: float | None = None  # virtual seconds per wall second; None: as fast as possible
     faults: FaultPlan = FaultPlan()
     ticks_start: int = 0  # the board's ticks_us() at power-on (to cross the wrap early)
+    gyro_axis: int | None = None  # the firmware's gyro_axis (0 x, 1 y, 2 z); None: its default
 
     @property
     def seed(self) -> int:
@@ -85,6 +86,12 @@ def _ticks(text: str) -> int:
     return value
 
 
+def _gyro_axis(text: str) -> int:
+    if text not in ("0", "1", "2"):
+        raise SimUrlError(f"Option 'gyro_axis' must be 0 (x), 1 (y) or 2 (z), not '{text}'.")
+    return int(text)
+
+
 def parse_sim_url(url: str) -> SimOptions:
     """Validate a sim:// URL (the scenario is built once here, so its errors surface now)."""
     parts = urlsplit(url)
@@ -112,4 +119,5 @@ def parse_sim_url(url: str) -> SimOptions:
         speed=_speed(device.get("speed", "max")),
         faults=parse_faults(device.get("faults", "")),
         ticks_start=_ticks(device["ticks_start"]) if "ticks_start" in device else 0,
+        gyro_axis=_gyro_axis(device["gyro_axis"]) if "gyro_axis" in device else None,
     )
