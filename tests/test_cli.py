@@ -86,8 +86,12 @@ def test_bad_input_is_one_sentence(recording, tmp_path):
     assert_one_sentence_error(run("replay", str(recording), "--filter", "ekf"), "Unknown filter")
     assert_one_sentence_error(run("replay", str(recording), "--metrics", "speed"),
                               "Unknown metric")
-    assert_one_sentence_error(run("tune", str(recording), "--objective", "reference"),
+    hardware = tmp_path / "hardware.mcap"  # no truth, no markers
+    record_bytes(hardware, board_stream(300)[0], session=Session(experiment="angles"))
+    assert_one_sentence_error(run("tune", str(hardware), "--objective", "reference"),
                               "reference angles")
+    assert_one_sentence_error(run("tune", str(hardware), "--objective", "truth"),
+                              "ground truth")
     assert_one_sentence_error(run("export", str(recording), "--csv",
                                   str(tmp_path / "no" / "x.csv")), "does not exist")
     assert_one_sentence_error(run("record", "--port", str(tmp_path / "ttyACM9"),

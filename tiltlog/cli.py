@@ -256,6 +256,20 @@ def export(
     typer.echo(f"Wrote {result.rows} rows × {len(result.columns)} columns to {result.path}")
 
 
+@app.command()
+def demo(
+    folder: Annotated[Path, typer.Option(help="Where to leave the recordings and outputs.")] = Path(
+        "tiltlog-demo"
+    ),
+    trials: Annotated[int, typer.Option(help="Trials per experiment.")] = 3,
+    force: Annotated[bool, typer.Option(help="Overwrite the demo's files in the folder.")] = False,
+) -> None:
+    """The study's five experiments on the simulated device: record, replay, compare."""
+    from tiltlog.demo import run_demo
+
+    typer.echo(run_demo(folder, trials=trials, force=force).report())
+
+
 # ---- firmware ----
 @firmware_app.command("install")
 def firmware_install(

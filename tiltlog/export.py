@@ -20,7 +20,6 @@ Columns (docs/export.md), time first; the groups `--topics` selects are marked:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +30,8 @@ from tiltlog import layout, units
 from tiltlog.csv_out import check_output_path, write_series_csv
 from tiltlog.errors import TiltlogError
 from tiltlog.filters import gyro_integrated_angle
-from tiltlog.reader import Recording, open_recording
+from tiltlog.reader import Recording, open_recording, truth_columns
+from tiltlog.references import holds_from_truth
 
 __all__ = [
     "ExportError",
@@ -125,7 +125,12 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
     device = recording.require_device()
     truth = recording.load_truth()
     markers = recording.load_markers()
-    holds = _session_holds(recording)
+    truth_angle, truth_rate = truth_columns(samples.device_time_ns, truth)
+    # Reference markers win (as in tiltlog.references); else a simulation's truth holds.
+    has_reference_markers = any(m.reference_angle_deg is not None for m in markers)
+    holds = ()
+    if truth is not None and not has_reference_markers:
+        holds = holds_from_truth(samples.device_time_ns / 1e9, truth_angle)
     groups = _resolve_groups(
         options.topics,
         has_data={"truth": truth is not None, "markers": bool(markers or holds)},
@@ -152,7 +157,7 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
         cols["angle_board_kalman_deg"] = samples.board_angle.astype(np.float64)
         cols["gyro_rate_dps"] = rate
     if "truth" in groups:
-        cols["truth_angle_deg"], cols["truth_rate_dps"] = _truth_columns(time_ns, truth)
+        cols["truth_angle_deg"], cols["truth_rate_dps"] = truth_angle, truth_rate
     if "markers" in groups:
         cols["reference_angle_deg"] = _reference_column(time_s, markers, holds)
         cols["marker"] = _marker_column(time_s, markers)
@@ -220,20 +225,6 @@ def _row_range(
     return lo, hi
 
 
-def _truth_columns(time_ns: np.ndarray, truth) -> tuple[np.ndarray, np.ndarray]:
-    """The TRUTH frame of each sample (same device time), NaN where it was lost or absent."""
-    angle = np.full(len(time_ns), np.nan)
-    rate = np.full(len(time_ns), np.nan)
-    if truth is None or not len(truth.device_time_ns):
-        return angle, rate
-    idx = np.searchsorted(time_ns, truth.device_time_ns)
-    ok = idx < len(time_ns)
-    ok[ok] = time_ns[idx[ok]] == truth.device_time_ns[ok]
-    angle[idx[ok]] = truth.angle_deg[ok]
-    rate[idx[ok]] = truth.rate_dps[ok]
-    return angle, rate
-
-
 def _nearest_rows(time_s: np.ndarray, t: np.ndarray) -> np.ndarray:
     right = np.clip(np.searchsorted(time_s, t), 0, len(time_s) - 1)
     left = np.clip(right - 1, 0, len(time_s) - 1)
@@ -253,15 +244,14 @@ def _marker_column(time_s: np.ndarray, markers) -> np.ndarray:
 def _reference_column(time_s: np.ndarray, markers, holds) -> np.ndarray:
     """The reference angle in force at each sample, as replay's metrics see it.
 
-    The simulator's holds when the session has them (the reference inside each hold, NA
+    A simulated recording's holds, read from its truth (the reference inside each hold, NA
     between); else each marker with a reference angle sets it from its sample on, until the
     next such marker. A marker without an angle (a note) leaves it unchanged.
     """
     ref = np.full(len(time_s), np.nan)
     if holds:
-        for start, end, angle in holds:
-            if angle is not None:
-                ref[(time_s >= start) & (time_s < end)] = angle
+        for hold in holds:
+            ref[(time_s >= hold.start_s) & (time_s <= hold.end_s)] = hold.reference_deg
         return ref
     with_angle = [m for m in markers if m.reference_angle_deg is not None]
     if not with_angle:
@@ -271,19 +261,3 @@ def _reference_column(time_s: np.ndarray, markers, holds) -> np.ndarray:
         ref[row] = marker.reference_angle_deg  # in time order: a later one on a row wins
     last_set = np.maximum.accumulate(np.where(np.isnan(ref), -1, np.arange(len(ref))))
     return np.where(last_set >= 0, ref[np.maximum(last_set, 0)], np.nan)
-
-
-def _session_holds(recording: Recording) -> list[tuple[float, float, float | None]]:
-    """Holds a simulated session lists in its metadata (as replay reads them), else none."""
-    text = recording.session.get("holds", "")
-    if not text:
-        return []
-    try:
-        return [
-            (float(h[0]), float(h[1]), None if h[2] is None else float(h[2]))
-            for h in json.loads(text)
-        ]
-    except (ValueError, TypeError, IndexError) as err:
-        raise ExportError(
-            f"{recording.path} has damaged hold metadata ({err}); it was not written by tiltlog."
-        ) from err

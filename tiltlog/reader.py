@@ -307,3 +307,17 @@ def _samples_from_batches(batches: list[dict]) -> Samples:
         raw=columns.raw,
         board_angle=columns.angle,
     )
+
+
+def truth_columns(time_ns: np.ndarray, truth) -> tuple[np.ndarray, np.ndarray]:
+    """The TRUTH frame of each sample (same device time), NaN where it was lost or absent."""
+    angle = np.full(len(time_ns), np.nan)
+    rate = np.full(len(time_ns), np.nan)
+    if truth is None or not len(truth.device_time_ns):
+        return angle, rate
+    idx = np.searchsorted(time_ns, truth.device_time_ns)
+    ok = idx < len(time_ns)
+    ok[ok] = time_ns[idx[ok]] == truth.device_time_ns[ok]
+    angle[idx[ok]] = truth.angle_deg[ok]
+    rate[idx[ok]] = truth.rate_dps[ok]
+    return angle, rate

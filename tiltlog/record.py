@@ -51,7 +51,6 @@ class RecordOptions:
     ref_angles: tuple[float, ...] = ()
     force: bool = False
     live: bool = False
-    holds: tuple[tuple[float, float, float], ...] = ()  # known holds (simulator)
 
 
 @dataclass
@@ -233,7 +232,6 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
         started_utc=utc_now_iso(),
         port=options.port,
         scenario=options.port if options.port.startswith("sim://") else "",
-        holds=options.holds,
     )
     if options.duration_s is not None and options.duration_s <= 0:
         raise TiltlogError(f"--duration must be positive, not {options.duration_s:g}.")

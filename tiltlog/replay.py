@@ -32,7 +32,8 @@ from tiltlog.kalman import (
 from tiltlog.metrics.holds import Hold
 from tiltlog.metrics.noise import kalman_convergence
 from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
-from tiltlog.reader import Recording
+from tiltlog.reader import Recording, truth_columns
+from tiltlog.references import recording_holds
 from tiltlog.session import Session
 from tiltlog.sweep import config_label
 
@@ -83,8 +84,9 @@ class ReplayInputs:
 
 @dataclass(frozen=True)
 class BoardMatch:
-    """How closely a float32 host replay of the board's filter reproduces its angle."""
+    """How closely a host replay of the board's filter reproduces the board's angle."""
 
+    precision: str  # of the replay that matched best: float32 (an RP2040) or float64 (sim)
     compared: int
     identical: int  # bit-for-bit equal float32 angles
     max_abs_diff_deg: float
@@ -94,7 +96,8 @@ class BoardMatch:
     def sentence(self) -> str:
         share = 100.0 * self.identical / self.compared if self.compared else 0.0
         text = (
-            f"float32 host replay of the board's filter: {share:.1f} % of {self.compared} "
+            f"host replay of the board's filter ({self.precision}): {share:.1f} % of "
+            f"{self.compared} "
             f"samples bit-identical, max |difference| {self.max_abs_diff_deg:.3g}°, "
             f"RMS {self.rms_diff_deg:.3g}°"
         )
@@ -130,10 +133,10 @@ def prepare(recording: Recording) -> ReplayInputs:
     dt = np.diff(t, prepend=t[0])
     # A duplicate timestamp cannot come from the board's loop; keep the filter defined anyway.
     dt[1:] = np.maximum(dt[1:], 1e-6)
-    truth = None
     truth_rec = recording.load_truth()
+    truth = None
     if truth_rec is not None and len(truth_rec.angle_deg):
-        truth = _align(samples.device_time_ns, truth_rec.device_time_ns, truth_rec.angle_deg)
+        truth, _rate = truth_columns(samples.device_time_ns, truth_rec)
     return ReplayInputs(
         path=recording.path,
         session=session,
@@ -149,32 +152,10 @@ def prepare(recording: Recording) -> ReplayInputs:
         seq=samples.seq,
         board_angle=samples.board_angle,
         truth=truth,
-        holds=_holds(recording, session),
+        holds=recording_holds(t, truth, recording.load_markers()),
         references=session.ref_angles,
         frames_lost=int(recording.link_summary.get("frames_lost", "0") or 0),
     )
-
-
-def _align(sample_ns: np.ndarray, truth_ns: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Truth at each sample: the TRUTH frame with the same device time (one per sample)."""
-    if len(truth_ns) == len(sample_ns) and np.array_equal(truth_ns, sample_ns):
-        return np.asarray(angle, dtype=np.float64)
-    idx = np.clip(np.searchsorted(truth_ns, sample_ns), 0, len(truth_ns) - 1)
-    out = np.asarray(angle, dtype=np.float64)[idx]
-    out[truth_ns[idx] != sample_ns] = np.nan  # no truth for that sample
-    return out
-
-
-def _holds(recording: Recording, session: Session) -> tuple[Hold, ...]:
-    """Holds known to the recording: the simulator's, else reference-angle markers."""
-    if session.holds:
-        return tuple(Hold(start, end, ref) for start, end, ref in session.holds)
-    markers = [m for m in recording.load_markers() if m.reference_angle_deg is not None]
-    holds = []
-    for i, m in enumerate(markers):
-        end = markers[i + 1].device_time_s if i + 1 < len(markers) else float("inf")
-        holds.append(Hold(m.device_time_s, end, m.reference_angle_deg))
-    return tuple(holds)
 
 
 def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> TrialResult:
@@ -267,11 +248,14 @@ def _kalman_name(config: KalmanConfig, count: int) -> str:
 
 
 def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
-    """The board's own filter re-run in float32 from HELLO's parameters, per boot.
+    """The board's own filter re-run from HELLO's parameters, per boot, in both precisions.
 
-    Each boot restarts the board's filter at its first sample (docs/protocol.md); the same
-    restart happens here. Samples lost on the link were still filtered on the board, so after
-    a loss the two can differ; the losses are reported with the match.
+    A real RP2040 computes in float32 (MicroPython's floats); the simulator runs the same
+    firmware on CPython, in float64. Both replays are compared with the board's angles and the
+    closer one is reported, with its precision. Each boot restarts the board's filter at its
+    first sample (docs/protocol.md); the same restart happens here. Samples lost on the link
+    were still filtered on the board, so after a loss the two can differ; the losses are
+    reported with the match.
     """
     device = inputs.device
     n = len(inputs.t)
@@ -279,35 +263,48 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
         return None
     config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias, r_measure=device.r_measure)
     raw = inputs.raw
-    acc = board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis])
-    rate = board_gyro_rate(
-        raw[:, units.GX + device.gyro_axis],
-        bias_counts=device.gyro_bias_counts[device.gyro_axis],
-        lsb_per_dps=device.gyro_lsb_per_dps,
-        sign=device.gyro_sign,
-    )
     t_us = inputs.t_us.astype(np.int64)
     period = device.ticks_period
     dt_us = np.diff(t_us, prepend=t_us[0]) % period
     dt_us[dt_us > period // 2] -= period
-    replayed = np.empty(n, dtype=np.float32)
+    dt_us = np.maximum(dt_us, 1)
+    inputs_by_precision = {
+        "float32": (
+            board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis]),
+            board_gyro_rate(
+                raw[:, units.GX + device.gyro_axis],
+                bias_counts=device.gyro_bias_counts[device.gyro_axis],
+                lsb_per_dps=device.gyro_lsb_per_dps,
+                sign=device.gyro_sign,
+            ),
+            board_dt(dt_us),
+        ),
+        # the firmware's own formulas in Python floats: units.py follows them exactly
+        "float64": (inputs.acc_angle, inputs.gyro_rate, dt_us / 1e6),
+    }
+    board = inputs.board_angle.astype(np.float32)
     starts = np.flatnonzero(np.diff(inputs.boot, prepend=inputs.boot[0] - 1))
     ends = np.append(starts[1:], n)
-    for lo, hi in zip(starts, ends):
-        if hi - lo < 2:
-            replayed[lo:hi] = acc[lo:hi]
-            continue
-        seg_dt = board_dt(np.maximum(dt_us[lo:hi], 1))
-        result = kalman_filter(
-            acc[lo:hi], rate[lo:hi], seg_dt, config, precision="float32", unwrap_output=True
+    matches = []
+    for precision, (acc, rate, dt) in inputs_by_precision.items():
+        replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
+        for lo, hi in zip(starts, ends):
+            if hi - lo < 2:
+                replayed[lo:hi] = acc[lo:hi]
+                continue
+            result = kalman_filter(
+                acc[lo:hi], rate[lo:hi], dt[lo:hi], config, precision=precision, unwrap_output=True
+            )
+            replayed[lo:hi] = result.angle[0]
+        diff = (replayed.astype(np.float64) - board.astype(np.float64) + 180.0) % 360.0 - 180.0
+        matches.append(
+            BoardMatch(
+                precision=precision,
+                compared=n,
+                identical=int(np.count_nonzero(replayed == board)),
+                max_abs_diff_deg=float(np.max(np.abs(diff))),
+                rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
+                frames_lost=inputs.frames_lost,
+            )
         )
-        replayed[lo:hi] = result.angle[0]
-    board = inputs.board_angle.astype(np.float32)
-    diff = (replayed.astype(np.float64) - board.astype(np.float64) + 180.0) % 360.0 - 180.0
-    return BoardMatch(
-        compared=n,
-        identical=int(np.count_nonzero(replayed == board)),
-        max_abs_diff_deg=float(np.max(np.abs(diff))),
-        rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
-        frames_lost=inputs.frames_lost,
-    )
+    return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))

@@ -162,24 +162,31 @@ def _accuracy(experiment: str, trials: list[TrialResult]) -> str:
     ests = _estimates(trials)
     header = ["reference °", *[_name(e) for e in ests]]
     errors: dict[float, dict[str, list[float]]] = {}
+    spread: dict[float, dict[str, list[float]]] = {}
     for r in trials:
         for est in ests:
             for h in r.metrics["accuracy"][est]:
                 if h.error_deg is None or h.hold.reference_deg is None:
                     continue
-                errors.setdefault(h.hold.reference_deg, {}).setdefault(est, []).append(h.error_deg)
+                ref = h.hold.reference_deg
+                errors.setdefault(ref, {}).setdefault(est, []).append(h.error_deg)
+                spread.setdefault(ref, {}).setdefault(est, []).append(h.std_deg)
     if not errors:
         return (
             "Accuracy: no holds with a reference angle (set --ref-angles when recording, "
             "or mark reference angles with the digit keys)"
         )
     rows = [
-        [f"{ref:g}", *[_f(_mean(errors[ref].get(e, [])), 3) for e in ests]]
+        [f"{ref:g}"]
+        + [
+            f"{_f(_mean(errors[ref].get(e, [])))} ± {_f(_mean(spread[ref].get(e, [])))}"
+            for e in ests
+        ]
         for ref in sorted(errors)
     ]
     return (
-        "Accuracy: mean of each hold minus its reference angle (degrees), mean over "
-        "trials\n" + _table(header, rows)
+        "Accuracy: mean of each hold minus its reference angle ± the std while holding "
+        "(degrees), means over trials\n" + _table(header, rows)
     )
 
 

@@ -7,7 +7,6 @@ choose the metrics, and the reference angles to score accuracy.
 from __future__ import annotations
 
 import getpass
-import json
 import math
 import platform
 import socket
@@ -28,8 +27,6 @@ class Session:
     started_utc: str = ""  # ISO 8601, set when recording starts
     port: str = ""
     scenario: str = ""  # the sim:// URL when simulated, else empty
-    # Known holds (start_s, end_s, reference_deg): the simulator's scenario knows them exactly.
-    holds: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.experiment not in layout.EXPERIMENTS:
@@ -49,7 +46,6 @@ class Session:
             "started_utc": self.started_utc,
             "port": self.port,
             "scenario": self.scenario,
-            "holds": json.dumps([list(h) for h in self.holds]) if self.holds else "",
             "host": socket.gethostname(),
             "user": _user(),
             "platform": platform.platform(),
@@ -68,7 +64,6 @@ class Session:
             started_utc=meta.get("started_utc", ""),
             port=meta.get("port", ""),
             scenario=meta.get("scenario", ""),
-            holds=tuple(tuple(h) for h in json.loads(meta["holds"])) if meta.get("holds") else (),
         )
 
 

@@ -48,15 +48,14 @@ def scenario_url(scenario: str, options: dict[str, str], *, speed: str = "max") 
 
 
 def scenario_session_facts(scenario: str, options: dict[str, str]):
-    """(duration_s, reference angles, holds) the scenario knows; refuses bad options."""
+    """(duration_s, reference angles) the scenario knows; refuses bad options."""
     from tiltlog.sim.url import parse_sim_url
 
     sim = parse_sim_url(scenario_url(scenario, options))
     from tiltlog.sim.scenarios import make_scenario
 
     scen = make_scenario(sim.scenario, dict(sim.scenario_options))
-    holds = tuple((h.start_s, h.end_s, h.angle_deg) for h in scen.holds)
-    return scen.duration_s, tuple(scen.reference_angles_deg), holds
+    return scen.duration_s, tuple(scen.reference_angles_deg)
 
 
 def simulate_to_file(
@@ -74,7 +73,7 @@ def simulate_to_file(
         raise TiltlogError(
             f"Unknown scenario {scenario!r}; choose one of {', '.join(EXPERIMENT_OF)}."
         )
-    duration, references, holds = scenario_session_facts(scenario, options)
+    duration, references = scenario_session_facts(scenario, options)
     return record_session(
         RecordOptions(
             port=scenario_url(scenario, options),
@@ -84,7 +83,6 @@ def simulate_to_file(
             trial=trial,
             note=note,
             ref_angles=references,
-            holds=holds,
             force=force,
             live=False,
         )

@@ -125,7 +125,9 @@ METRICS: Mapping[str, Metric] = MappingProxyType({
 EXPERIMENT_METRICS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "static": ("noise",),  # Exp 1
     "long": ("noise", "drift"),  # Exp 2
-    "angles": ("accuracy", "noise"),  # Exp 3
+    # Exp 3: noise over the whole series would mix in the moves; each hold's std (noise while
+    # holding) is part of the accuracy result.
+    "angles": ("accuracy",),
     "steps": ("steps", "accuracy"),  # Exp 4
     "wheel": ("periodic", "axis"),  # Exp 5
     "free": ("axis",),

@@ -1,0 +1,112 @@
+"""`tiltlog demo`: the study's five experiments, three trials each, on the simulated device.
+
+Each trial is recorded through the same path as a real board (sim:// port → decoder →
+recorder), replayed with the default filter, and summarised in the study's form beside the
+study's own numbers. The folder it names keeps the recordings, a CSV of one trial (for R) and a
+replayed MCAP (for Foxglove).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from tiltlog.errors import TiltlogError
+from tiltlog.progress import progress
+from tiltlog.reader import open_recording
+from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
+from tiltlog.replay_report import STUDY_NOISE, format_results
+
+EXPERIMENTS = ("static", "long", "angles", "steps", "wheel")  # the study's Exp 1 … 5
+DEFAULT_FOLDER = Path("tiltlog-demo")
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    folder: Path
+    results: tuple[TrialResult, ...]
+    csv: Path
+    replayed: Path
+
+    def report(self) -> str:
+        lines = [format_results(self.results), "", study_comparison(self.results), ""]
+        lines.append(
+            f"Recordings, {self.csv.name} (for R) and {self.replayed.name} (for "
+            f"Foxglove) are in {self.folder}/."
+        )
+        lines.append(
+            "Next: tiltlog info FILE · tiltlog replay FILE --q 1e-4:1e-2:9log · "
+            "tiltlog tune FILE… --objective truth"
+        )
+        return "\n".join(lines)
+
+
+def study_comparison(results: tuple[TrialResult, ...]) -> str:
+    """The study's reported noise figures beside ours (mean of three trials each)."""
+    rows = [
+        "The study's noise figures (std, degrees, mean of 3 trials) beside tiltlog's simulation:",
+        f"  {'':<32}{'acc':>8}{'gyro':>8}{'kalman':>8}",
+    ]
+    for experiment, title in (("static", "Exp 1 static, short"), ("long", "Exp 2 static, long")):
+        trials = [r for r in results if r.experiment == experiment]
+        if not trials:
+            continue
+        study = STUDY_NOISE[experiment]
+        rows.append(
+            f"  {title + ' (study)':<32}"
+            + "".join(f"{study[k]:8.3f}" for k in ("acc", "gyro", "kalman"))
+        )
+        ours = [
+            sum(r.metrics["noise"][k].std_iqr for r in trials) / len(trials)
+            for k in ("acc", "gyro", "kalman")
+        ]
+        rows.append(f"  {title + ' (tiltlog)':<32}" + "".join(f"{v:8.3f}" for v in ours))
+    return "\n".join(rows)
+
+
+def run_demo(
+    folder: Path = DEFAULT_FOLDER,
+    *,
+    trials: int = 3,
+    force: bool = False,
+    show_progress: bool | None = None,
+) -> DemoResult:
+    from tiltlog.export import ExportOptions, export_csv
+    from tiltlog.replay_output import write_replay_mcap
+    from tiltlog.simulate import simulate_to_file
+
+    if trials < 1:
+        raise TiltlogError(f"--trials must be 1 or more, not {trials}.")
+    folder = Path(folder)
+    if folder.exists() and any(folder.iterdir()) and not force:
+        raise TiltlogError(
+            f"{folder} already holds files; choose another folder or add --force to "
+            "overwrite the demo's files there."
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    show = sys.stderr.isatty() if show_progress is None else show_progress
+    results = []
+    with progress(
+        "demo: simulate, record, replay", total=len(EXPERIMENTS) * trials, enabled=show
+    ) as step:
+        for experiment in EXPERIMENTS:
+            for trial in range(1, trials + 1):
+                path = folder / f"{experiment}-trial{trial}.mcap"
+                # A different seed per trial, as three real trials differ.
+                simulate_to_file(
+                    experiment,
+                    path,
+                    options={"seed": str(trial)},
+                    force=True,
+                    trial=trial,
+                    note="tiltlog demo",
+                )
+                results.append(replay_recording(prepare(open_recording(path)), ReplayOptions()))
+                step()
+    csv = folder / "static-trial1.csv"
+    export_csv(folder / "static-trial1.mcap", csv, options=ExportOptions(force=True))
+    replayed = folder / "wheel-trial1-replay.mcap"
+    wheel = next(r for r in results if r.experiment == "wheel" and r.trial == 1)
+    write_replay_mcap(open_recording(folder / "wheel-trial1.mcap"), wheel, replayed)
+    return DemoResult(folder, tuple(results), csv, replayed)
