@@ -125,19 +125,28 @@ class RecordingWriter:
         """Everything one decoder batch holds, in stream order."""
         samples = batch.samples
         start = 0
+        truths: list[Truth] = []  # a TRUTH follows its SAMPLE: written after the samples' run
         for index, record in batch.events:
+            if isinstance(record, Truth):
+                truths.append(record)  # splitting the run per TRUTH cost ~150 µs a sample
+                continue
             if index > start:
                 self._samples(samples, start, index, host_ns)
                 start = index
+            if truths:
+                self._truths(truths, host_ns)
+                truths = []
             self._record(record, host_ns)
         if len(samples) > start:
             self._samples(samples, start, len(samples), host_ns)
+        if truths:
+            self._truths(truths, host_ns)
 
     def _record(self, record, host_ns: int) -> None:
         if isinstance(record, Hello):
             self._hello(record)
         elif isinstance(record, Truth):
-            self._truth(record, host_ns)
+            self._truths([record], host_ns)
         elif isinstance(record, Status):
             self._status(record, host_ns)
         elif isinstance(record, Log):
@@ -272,24 +281,25 @@ class RecordingWriter:
             self._next_tf_ns = int(time_ns[idx]) + step
             idx = np.searchsorted(time_ns, self._next_tf_ns)
 
-    def _truth(self, record: Truth, host_ns: int) -> None:
+    def _truths(self, records: list[Truth], host_ns: int) -> None:
         if self._first_time_ns is None:
             return
-        lt = self._log_time(record.time_ns, host_ns)
-        t_s = float(self.device_seconds(record.time_ns))
-        self._mcap.add_message(
+        time_ns = np.array([r.time_ns for r in records], dtype=np.int64)
+        self._mcap.add_messages(
             self._channels[layout.TRUTH.topic],
-            lt,
+            (time_ns - self._first_time_ns + self._offset_ns).tolist(),
             messages.truth_messages(
-                np.array([t_s]), np.array([record.angle_deg]), np.array([record.rate_dps])
-            )[0],
-            host_ns,
+                self.device_seconds(time_ns),
+                np.array([r.angle_deg for r in records]),
+                np.array([r.rate_dps for r in records]),
+            ),
+            [host_ns] * len(records),
         )
-        frame = self._truth_encoder.truth(
-            record.seq, record.t_us, record.angle_deg, record.rate_dps
+        encode = self._truth_encoder.truth
+        self._pending_truth.extend(
+            bytes(encode(r.seq, r.t_us, r.angle_deg, r.rate_dps)) for r in records
         )
-        self._pending_truth.append(bytes(frame))
-        self._pending_truth_times.append(record.time_ns - self._first_time_ns)
+        self._pending_truth_times.extend((time_ns - self._first_time_ns).tolist())
 
     def _status(self, record: Status, host_ns: int) -> None:
         values = {"device_time_s": float(self.device_seconds(record.time_ns))}
