@@ -181,3 +181,21 @@ def test_a_metric_that_needs_reference_angles_says_so(recordings):
     result = replay_recording(inputs, ReplayOptions(metrics=("accuracy",)))
     text = format_results([result])
     assert "no holds with a reference angle" in text or "Accuracy" in text
+
+
+def test_a_saturated_gyro_is_reported(tmp_path):
+    import struct
+
+    enc = bp.Encoder()
+    hello = dict(__import__("tests.streams_for_recording", fromlist=["HELLO"]).HELLO)
+    out = bytearray(enc.hello(hello))
+    for k in range(300):
+        gx = 32767 if 100 <= k < 110 else 12  # a jolt faster than ±250 °/s
+        out += enc.sample(1000 + 10_000 * k, struct.pack(bp.RAW_FMT, 0, 0, 16384, 0, gx, 0, 0),
+                          0.0)
+    path = tmp_path / "jolt.mcap"
+    record_bytes(path, bytes(out))
+    result = replay_recording(prepare(open_recording(path)))
+    assert any("gyro saturated on 10 samples" in w for w in result.warnings)
+    assert not any("accelerometer saturated" in w for w in result.warnings)
+    assert "WARNING: The gyro saturated" in format_results([result])

@@ -224,6 +224,7 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
+    warnings.extend(saturation_warnings(inputs))
     match = board_reproduction(inputs)
     return TrialResult(
         path=inputs.path,
@@ -308,3 +309,22 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
             )
         )
     return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))
+
+
+def saturation_warnings(inputs: ReplayInputs) -> list[str]:
+    """Sentences for sensors that hit the end of their range: the counts there are clipped."""
+    out = []
+    device = inputs.device
+    for name, cols, full_scale in (
+        ("gyro", slice(units.GX, units.GZ + 1), f"±{device.gyro_range_dps} °/s"),
+        ("accelerometer", slice(units.AX, units.AZ + 1), f"±{device.accel_range_g} g"),
+    ):
+        block = inputs.raw[:, cols]
+        clipped = int(np.count_nonzero(np.any((block >= 32767) | (block <= -32768), axis=1)))
+        if clipped:
+            out.append(
+                f"The {name} saturated on {clipped} samples (its range is {full_scale}): "
+                f"angles through those stretches are wrong; set a larger range in "
+                f"firmware/config.py for motions this fast."
+            )
+    return out
