@@ -4,7 +4,8 @@ An oscillating angle (a wheel rocked back and forth) is fitted with offset + A·
 the frequency starts at the zero-padded spectrum's peak and is refined by a golden-section search
 on the least-squares residual (for a fixed f the fit is linear). A wheel that keeps turning
 (the unwrapped angle advances by more than a turn) is a rotation instead: its frequency is the
-turn rate from a straight-line fit, and the residual is the scatter about that line.
+turn rate from a straight-line fit over the samples turning at the median rate (not a rest or a
+spin-up before it), and the residual is the scatter about that line.
 
 Smoothness is the RMS of the second difference of the angle, in degrees at the recording's own
 sample rate: a smooth track has almost none, sample-to-sample noise shows up in full.
@@ -41,8 +42,16 @@ def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
     smoothness = float(np.sqrt(np.mean(np.diff(values, 2) ** 2)))
     rel = times - times[0]
     if abs(values[-1] - values[0]) > 360.0:
-        slope, intercept = np.polyfit(rel, values, 1)
-        residual = values - (slope * rel + intercept)
+        # The turn rate is the wheel's typical (median) rate, and the line is fitted where it
+        # turns at that rate: a rest and a spin-up before the rotation would bias a line
+        # through everything low (2 s rest + 1 s spin-up of a 20 s recording: 3 % low).
+        rate = _local_rate(rel, values)
+        typical = float(np.median(rate))
+        steady = np.abs(rate - typical) <= 0.1 * abs(typical)
+        if np.count_nonzero(steady) < 16:
+            steady = np.ones_like(rel, dtype=bool)
+        slope, intercept = np.polyfit(rel[steady], values[steady], 1)
+        residual = values[steady] - (slope * rel[steady] + intercept)
         return PeriodicFit(kind="rotation", frequency_hz=abs(float(slope)) / 360.0,
                            amplitude_deg=None, offset_deg=float(intercept), phase_rad=None,
                            rms_residual_deg=float(np.sqrt(np.mean(residual**2))),
@@ -69,6 +78,15 @@ def _spectral_peak(rel: np.ndarray, values: np.ndarray) -> float:
     frequencies = np.fft.rfftfreq(padded, step)
     spectrum[0] = 0.0
     return float(frequencies[int(np.argmax(spectrum))])
+
+
+def _local_rate(rel: np.ndarray, values: np.ndarray, window_s: float = 0.5) -> np.ndarray:
+    """°/s at each sample: the angle's change across a centred window (noise averages out)."""
+    step = float(np.median(np.diff(rel)))
+    half = max(1, int(round(window_s / step / 2)))
+    idx = np.arange(rel.size)
+    lo, hi = np.clip(idx - half, 0, rel.size - 1), np.clip(idx + half, 0, rel.size - 1)
+    return (values[hi] - values[lo]) / np.maximum(rel[hi] - rel[lo], step)
 
 
 def _sinusoid_fit(rel, values, frequency) -> tuple[np.ndarray, float]:
