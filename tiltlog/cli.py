@@ -147,7 +147,8 @@ def replay(
     files: Annotated[
         list[Path],
         typer.Argument(
-            help="Recordings; several are trials of one experiment, summarised as the study does."
+            metavar="FILE...",
+            help="Recordings; several are trials of one experiment, summarised as the study does.",
         ),
     ],
     q: QOpt = None,
@@ -207,7 +208,9 @@ def replay(
 
 @app.command()
 def tune(
-    files: Annotated[list[Path], typer.Argument(help="Recordings to tune on (trials).")],
+    files: Annotated[
+        list[Path], typer.Argument(metavar="FILE...", help="Recordings to tune on (trials).")
+    ],
     objective: Annotated[
         str,
         typer.Option(
