@@ -180,22 +180,29 @@ def _open_indexed(path: Path) -> Recording:
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     topic_counts = {ch.topic: counts.get(cid, 0) for cid, ch in channels.items()}
     stats = summary.statistics
-    return Recording(
-        path=path,
-        device=_device_from(metadata),
-        session=metadata.get(layout.META_SESSION, {}),
-        link_summary=metadata.get(layout.META_LINK_SUMMARY, {}),
-        topic_counts=topic_counts,
-        start_ns=stats.message_start_time if stats else 0,
-        end_ns=stats.message_end_time if stats else 0,
-        recovered=False,
+    return _recording(
+        path,
+        metadata,
+        topic_counts,
+        stats.message_start_time if stats else 0,
+        stats.message_end_time if stats else 0,
         _index=(summary, {ch.topic: cid for cid, ch in channels.items()}),
     )
 
 
-def _device_from(metadata: dict[str, dict[str, str]]) -> DeviceInfo | None:
-    meta = metadata.get(layout.META_DEVICE)
-    return DeviceInfo.from_metadata(meta) if meta else None
+def _recording(path, metadata, topic_counts, start_ns, end_ns, **access) -> Recording:
+    device = metadata.get(layout.META_DEVICE)
+    return Recording(
+        path=path,
+        device=DeviceInfo.from_metadata(device) if device else None,
+        session=metadata.get(layout.META_SESSION, {}),
+        link_summary=metadata.get(layout.META_LINK_SUMMARY, {}),
+        topic_counts=topic_counts,
+        start_ns=start_ns,
+        end_ns=end_ns,
+        recovered="_records" in access,
+        **access,
+    )
 
 
 def _open_by_scanning(path: Path) -> Recording:
@@ -226,17 +233,7 @@ def _open_by_scanning(path: Path) -> Recording:
                     metadata[record.name] = dict(record.metadata)
         except (McapError, struct.error, ValueError, EOFError):
             pass  # the file ends mid-record: everything before the cut is kept
-    return Recording(
-        path=path,
-        device=_device_from(metadata),
-        session=metadata.get(layout.META_SESSION, {}),
-        link_summary=metadata.get(layout.META_LINK_SUMMARY, {}),
-        topic_counts=counts,
-        start_ns=start or 0,
-        end_ns=end or 0,
-        recovered=True,
-        _records=records,
-    )
+    return _recording(path, metadata, counts, start or 0, end or 0, _records=records)
 
 
 # ---- message access ----
