@@ -171,8 +171,12 @@ class _Link:
         self.writer.handle(batch, now)
         return len(data)
 
-    def finish(self) -> None:
-        self.writer.handle(self.decoder.finish(), time.time_ns())
+    def finish(self, *, stream_ended: bool) -> None:
+        """The end of the recording. Only when the stream itself ended (the port failed) are
+        held-back bytes a truncated frame; after a stop they were merely cut by our last read,
+        and counting them as discarded would report link damage on a perfect link."""
+        if stream_ended:
+            self.writer.handle(self.decoder.finish(), time.time_ns())
 
     def command(self, encoded, what: str, timeout: float = REPLY_TIMEOUT_S) -> None:
         """Sends a command and waits for its ACK; an ERROR or silence is a clear failure."""
@@ -287,7 +291,7 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
             if not isinstance(failure, Disconnected):
                 with contextlib.suppress(TiltlogError):
                     link.send(link.commands.stop())
-            link.finish()
+            link.finish(stream_ended=isinstance(failure, Disconnected))
             writer.close(link.decoder.stats)
     if writer.samples_written == 0 and failure is not None:
         path.unlink(missing_ok=True)  # nothing was recorded: leave no empty file behind
