@@ -284,6 +284,11 @@ class RecordingWriter:
     def _truths(self, records: list[Truth], host_ns: int) -> None:
         if self._first_time_ns is None:
             return
+        if self.limit_s is not None:  # like the samples: none past the end of the recording
+            end = self._first_time_ns + self.limit_s * 1e9
+            records = [r for r in records if r.time_ns <= end]
+            if not records:
+                return
         time_ns = np.array([r.time_ns for r in records], dtype=np.int64)
         self._mcap.add_messages(
             self._channels[layout.TRUTH.topic],
