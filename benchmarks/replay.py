@@ -1,0 +1,113 @@
+"""Replay speed, each figure beside a baseline measured in the same run.
+
+(a) load: samples/s from a 1 kHz recording into columns (tiltlog.reader's load_samples),
+    beside mcap's make_reader(f).iter_messages(topics=["/imu"]) with json.loads per message.
+    Target >= 1 M samples/s.
+(b) filter: ns per sample-configuration for 1 and 100 configurations (tiltlog.kalman, the
+    numba path) beside the pure-Python loop of the same model (benchmarks/replay_filter.py).
+(c) whole process: `python -m tiltlog.cli replay FILE` of a 2-minute 100 Hz recording, wall
+    time, beside the `python -c pass` floor. Target < 1 s.
+
+    .venv/bin/python benchmarks/replay.py [--minutes 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # run from a source checkout
+sys.path.insert(0, str(HERE))
+
+from mcap.reader import make_reader  # noqa: E402
+from replay_filter import best_seconds, python_loop_seconds, recording, sweep_configs  # noqa: E402
+
+from tiltlog.kalman import kalman_filter, numba_available  # noqa: E402
+from tiltlog.reader import open_recording  # noqa: E402
+from tiltlog.simulate import simulate_to_file  # noqa: E402
+
+
+def bench_load(folder: Path, minutes: float) -> None:
+    path = folder / "load-1khz.mcap"
+    start = time.perf_counter()
+    simulate_to_file("long", path, options={"seed": "1", "rate": "1000",
+                                             "duration": f"{minutes * 60:g}"})  # fmt: skip
+    made = time.perf_counter() - start
+    n = len(open_recording(path).load_samples())
+    print(f"(a) load: {n} samples ({minutes:g} min at 1 kHz, simulated in {made:.1f} s)")
+    ours = best_seconds(lambda: open_recording(path).load_samples(), 5)
+
+    def baseline() -> int:
+        count = 0
+        with path.open("rb") as f:
+            for _schema, _channel, message in make_reader(f).iter_messages(topics=["/imu"]):
+                json.loads(message.data)
+                count += 1
+        return count
+
+    start = time.perf_counter()
+    assert baseline() == n
+    theirs = time.perf_counter() - start
+    print(f"    tiltlog open_recording().load_samples()  {n / ours / 1e6:8.2f} M samples/s "
+          f"({ours * 1e3:.0f} ms, best of 5)")  # fmt: skip
+    print(f"    mcap iter_messages('/imu') + json.loads  {n / theirs / 1e6:8.3f} M samples/s "
+          f"({theirs * 1e3:.0f} ms)")  # fmt: skip
+    print(f"    ratio {theirs / ours:.0f}x; target >= 1 M samples/s: "
+          f"{'met' if n / ours >= 1e6 else 'MISSED'}")  # fmt: skip
+
+
+def bench_filter() -> None:
+    n = 12_000  # the study's long experiment: 2 min at 100 Hz
+    acc, rate, dt = recording(n)
+    kalman_filter(acc[:8], rate[:8], dt[:8], sweep_configs(2))  # compile or load the cache
+    lists = acc.tolist(), rate.tolist(), dt.tolist()
+    print(f"\n(b) filter: {n} samples, numba {'on' if numba_available() else 'OFF'}")
+    for count in (1, 100):
+        configs = sweep_configs(count)
+        elements = n * count
+        pure = python_loop_seconds(*lists, configs) / elements * 1e9
+        fast = best_seconds(lambda c=configs: kalman_filter(acc, rate, dt, c), 20) / elements * 1e9
+        print(f"    {count:>3} config(s): {fast:7.2f} ns/sample-config, pure Python "
+              f"{pure:7.1f} ns: {pure / fast:5.0f}x")  # fmt: skip
+
+
+def wall(args: list[str], repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        subprocess.run(args, check=True, stdout=subprocess.DEVNULL, cwd=HERE.parent)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def bench_process(folder: Path) -> None:
+    path = folder / "long-100hz.mcap"
+    simulate_to_file("long", path, options={"seed": "1", "duration": "120"})
+    python = sys.executable
+    floor = wall([python, "-c", "pass"], 5)
+    replay = wall([python, "-m", "tiltlog.cli", "replay", str(path)], 5)
+    print("\n(c) whole process, best of 5, a 2-minute 100 Hz recording:")
+    print(f"    python -m tiltlog.cli replay FILE   {replay:6.3f} s")
+    print(f"    python -c pass (the floor)          {floor:6.3f} s   ratio {replay / floor:.0f}x")
+    print(f"    target < 1 s: {'met' if replay < 1.0 else 'MISSED'}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=3.0, help="length of the 1 kHz file")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        bench_load(folder, args.minutes)
+        bench_filter()
+        bench_process(folder)
+
+
+if __name__ == "__main__":
+    main()
