@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -248,19 +249,26 @@ def _iter_topic_messages(rec: Recording, topic: str):
     channel_id = ids.get(topic)
     if channel_id is None:
         return
-    import zstandard
-
-    decompressor = zstandard.ZstdDecompressor()
+    wanted = []
     with rec.path.open("rb") as f:
         for chunk in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
             index_offset = chunk.message_index_offsets.get(channel_id)
-            if index_offset is None:
-                continue
-            entries = _message_index(f, index_offset)
-            records = _chunk_records(f, chunk, decompressor)
-            for log_time, offset in entries:
-                (length,) = struct.unpack_from("<Q", records, offset + 1)
-                yield log_time, json.loads(records[offset + 31 : offset + 9 + length])
+            if index_offset is not None:
+                wanted.append((_message_index(f, index_offset), _read_chunk(f, chunk)))
+    # Decompressing whole chunks (every topic is in them) is most of a load's time; zstandard
+    # releases the GIL, so the chunks are decompressed on all cores, in order.
+    raw = [stored for _, stored in wanted]
+    if len(raw) > 1 and (os.cpu_count() or 1) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, 8)) as pool:
+            chunks = list(pool.map(_decompress, raw))
+    else:
+        chunks = [_decompress(stored) for stored in raw]
+    for (entries, _), records in zip(wanted, chunks):
+        for log_time, offset in entries:
+            (length,) = struct.unpack_from("<Q", records, offset + 1)
+            yield log_time, json.loads(records[offset + 31 : offset + 9 + length])
 
 
 def _message_index(f, index_offset: int) -> list[tuple[int, int]]:
@@ -273,17 +281,24 @@ def _message_index(f, index_offset: int) -> list[tuple[int, int]]:
     return [tuple(e) for e in entries[order].tolist()]
 
 
-def _chunk_records(f, chunk, decompressor) -> bytes:
+def _read_chunk(f, chunk) -> tuple[str, bytes, int]:
+    """(compression, stored bytes, uncompressed size) of a chunk's records."""
     f.seek(chunk.chunk_start_offset + 9)  # past opcode and record length
     head = f.read(8 * 3 + 4 + 4)
     _start, _end, uncompressed_size, _crc, clen = struct.unpack("<QQQII", head)
     compression = f.read(clen).decode()
     (size,) = struct.unpack("<Q", f.read(8))
-    data = f.read(size)
+    return compression, f.read(size), uncompressed_size
+
+
+def _decompress(stored: tuple[str, bytes, int]) -> bytes:
+    compression, data, uncompressed_size = stored
     if compression == "":
         return data
     if compression == "zstd":
-        return decompressor.decompress(data, max_output_size=uncompressed_size)
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=uncompressed_size)
     if compression == "lz4":
         import lz4.frame
 
