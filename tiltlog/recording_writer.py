@@ -12,6 +12,7 @@ SIGTERM, a pulled cable) writes the link summary and the indexed summary section
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -406,9 +407,15 @@ class RecordingWriter:
                 )
             self._mcap.finish()
         except OSError as err:
+            # Closing flushes the file's buffer, which fails again on a full disk: that second
+            # OSError must not replace the one-sentence error.
+            with contextlib.suppress(OSError):
+                self._file.close()
             raise _write_error(self.path, err) from err
-        finally:
+        try:
             self._file.close()
+        except OSError as err:
+            raise _write_error(self.path, err) from err
 
     @property
     def file_size(self) -> int:
