@@ -58,7 +58,7 @@ def filterpy_run(acc, rate, dt, config):
     return np.array(angles), np.array(biases), p00
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("backend", ["numba", "numpy", "python"])
 def test_matches_filterpy_with_equivalent_matrices(backend):
     acc, rate, dt, _ = tilt_recording()
     config = KalmanConfig(q_angle=0.002, q_bias=0.004, r_measure=0.05)
@@ -79,7 +79,7 @@ def test_fast_paths_reproduce_the_scalar_loop_bit_for_bit(precision):
     acc, rate, dt, _ = tilt_recording(n=800)
     config = KalmanConfig(q_angle=0.01, r_measure=0.1)
     angle, bias = kalman_reference(acc, rate, dt, config, precision=precision)
-    for backend in ("numba", "numpy"):
+    for backend in ("numba", "numpy", "python"):
         run = kalman_filter(acc, rate, dt, config, precision=precision, keep_history=True,
                             backend=backend)  # fmt: skip
         assert run.backend == backend
@@ -131,7 +131,7 @@ def firmware_filter_run(acc, rate, dt, config):
     return np.array(angles, dtype=np.float32)
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("backend", ["numba", "numpy", "python"])
 def test_float32_mode_is_the_firmware_filter_bit_for_bit(backend):
     acc, rate, dt, _ = tilt_recording(n=3000, seed=9)
     wheel_acc, wheel_rate, wheel_dt, _ = rotating_wheel(n=3000, rate_dps=-230.0)
@@ -297,9 +297,28 @@ def test_innovation_wrap_is_the_firmwares_floored_modulo_bit_for_bit(state, inno
     rate, dt = np.zeros(2), np.array([0.01, 0.01])
     config = KalmanConfig(q_angle=0.5, q_bias=0.003, r_measure=0.03)  # a large gain: y shows
     expected, _ = kalman_reference(acc, rate, dt, config, precision=precision)
-    for backend in ("numba", "numpy"):
+    for backend in ("numba", "numpy", "python"):
         run = kalman_filter(acc, rate, dt, config, precision=precision, unwrap_output=True,
                             backend=backend)  # fmt: skip
         np.testing.assert_array_equal(run.angle[0], expected)
     if precision == "float32":
         np.testing.assert_array_equal(firmware_filter_run(acc, rate, dt, config), expected)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("unwrap", [False, True])
+@pytest.mark.parametrize("history", [False, True])
+def test_the_python_loop_equals_the_compiled_one_bit_for_bit(precision, unwrap, history):
+    """auto picks the Python loop for small work (no numba load): it must change nothing."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    acc = (np.cumsum(rng.normal(0, 3, n)) + 180) % 360 - 180  # passes ±180° many times
+    rate = rng.normal(0, 50, n)
+    dt = 0.01 + rng.uniform(0, 1e-4, n)
+    configs = (KalmanConfig(), KalmanConfig(q_angle=0.01, r_measure=0.1))
+    runs = [kalman_filter(acc, rate, dt, configs, precision=precision, unwrap_output=unwrap,
+                          keep_history=history, backend=b) for b in ("numba", "python")]
+    assert runs[1].backend == "python"
+    for field in ("angle", "bias", "gain", "final_bias", "final_p00"):
+        a, b = getattr(runs[0], field), getattr(runs[1], field)
+        assert (a is None and b is None) or (a.dtype == b.dtype and np.array_equal(a, b)), field

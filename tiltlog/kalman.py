@@ -57,6 +57,7 @@ gives the same numbers, only slower.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -66,7 +67,11 @@ import numpy as np
 from tiltlog.errors import ConfigError, TiltlogError
 
 Precision = Literal["float64", "float32"]
-Backend = Literal["auto", "numba", "numpy"]
+Backend = Literal["auto", "numba", "numpy", "python"]
+# Below this many sample-configurations "auto" runs the plain Python loop rather than load
+# numba: loading its cached machine code costs ~0.15 s a variant (~0.7 s for a replay), more
+# than the Python loop takes for a few minutes of 100 Hz data (~0.6 µs a sample).
+SMALL_WORK = 100_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,10 +150,11 @@ def kalman_filter(
     half = dtype(180.0) if wrap_innovation else dtype(np.inf)
     full = dtype(360.0)
 
-    loop, used = _select_loop(backend, wrap_output=not unwrap_output, keep_history=keep_history)
+    loop, used = _select_loop(backend, wrap_output=not unwrap_output, keep_history=keep_history,
+                              work=n * n_cfg)  # fmt: skip
     loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full,
          out_angle, out_bias, out_gain, *state)  # fmt: skip
-    if used == "numpy" and not unwrap_output:
+    if used in ("numpy", "python") and not unwrap_output:
         out_angle[:] = _fold(out_angle)
     angle = out_angle.T
     return KalmanResult(
@@ -389,6 +395,49 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
     p00[:], p01[:], p10[:], p11[:] = q00, q01, q10, q11
 
 
+def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
+                 out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
+    """The same steps as a plain Python loop per configuration: fast for a few configurations
+    and short recordings, when loading numba would cost more than the work itself."""
+    keep_history = out_bias.shape[0] > 0
+    f = np.float32 if acc.dtype == np.float32 else float  # float32 scalars round as the board
+    accs = [f(x) for x in acc] if f is np.float32 else acc.tolist()
+    rates = [f(x) for x in rate] if f is np.float32 else rate.tolist()
+    steps = [f(x) for x in dt] if f is np.float32 else dt.tolist()
+    h, full_turn = f(half), f(full)
+    for c in range(q_angle.shape[0]):
+        qa, qb, r = f(q_angle[c]), f(q_bias[c]), f(r_measure[c])
+        a, b = f(angle[c]), f(bias[c])
+        q00, q01, q10, q11 = f(p00[c]), f(p01[c]), f(p10[c]), f(p11[c])
+        angles, biases, gains = [a], [b], [f(0.0)]
+        for i in range(1, len(accs)):
+            step = steps[i]
+            a = a + step * (rates[i] - b)
+            q00 += step * (step * q11 - q01 - q10 + qa)
+            q01 -= step * q11
+            q10 -= step * q11
+            q11 += qb * step
+            s = q00 + r
+            k0 = q00 / s
+            k1 = q10 / s
+            y = accs[i] - a
+            if y >= h or y < -h:
+                y = (y + h) % full_turn - h  # floored, as the firmware's %
+            a += k0 * y
+            b += k1 * y
+            q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
+            angles.append(a)
+            if keep_history:
+                biases.append(b)
+                gains.append(k0)
+        out_angle[:, c] = angles
+        if keep_history:
+            out_bias[1:, c] = biases[1:]
+            out_gain[1:, c] = gains[1:]
+        angle[c], bias[c] = a, b
+        p00[c], p01[c], p10[c], p11[c] = q00, q01, q10, q11
+
+
 _compiled_loops: dict[tuple[bool, bool], object] = {}
 
 
@@ -401,9 +450,15 @@ def numba_available() -> bool:
     return True
 
 
-def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool):
-    if backend not in ("auto", "numba", "numpy"):
-        raise ConfigError(f"The Kalman backend must be auto, numba or numpy, not {backend!r}.")
+def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool, work: int = 0):
+    if backend not in ("auto", "numba", "numpy", "python"):
+        raise ConfigError(
+            f"The Kalman backend must be auto, numba, numpy or python, not {backend!r}."
+        )
+    if backend == "python" or (
+        backend == "auto" and work <= SMALL_WORK and "numba" not in sys.modules
+    ):
+        return _python_loop, "python"
     if backend == "numpy" or (backend == "auto" and not numba_available()):
         return _numpy_loop, "numpy"
     if not numba_available():

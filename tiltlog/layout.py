@@ -23,12 +23,18 @@ class Topic:
     topic: str
     schema: str  # schema name, also the file tiltlog/schema/<schema>.json
     description: str
+    # Topics of another chunk group are written to chunks of their own (tiltlog.mcap_writer),
+    # so reading them decompresses nothing else.
+    chunk_group: int = 0
 
 
 IMU = Topic("/imu", "tiltlog.ImuSample", "every sample: raw counts as sent, g, °/s, °C")
 TILT = Topic("/tilt", "tiltlog.TiltAngles", "every sample: accelerometer, gyro and board angles")
 FRAMES = Topic(
-    "/imu/frames", "tiltlog.FrameBatch", "lossless: the SAMPLE and TRUTH frames as received"
+    "/imu/frames",
+    "tiltlog.FrameBatch",
+    "lossless: the SAMPLE and TRUTH frames as received",
+    chunk_group=1,  # replay loads only these: keep them out of the per-sample JSON chunks
 )
 TRUTH = Topic("/truth", "tiltlog.Truth", "simulator only: the true angle of every sample")
 LINK = Topic("/link", "tiltlog.LinkStats", "once a second: frames ok, lost, CRC errors, resets")

@@ -57,11 +57,27 @@ def _record(opcode: int, body: bytes) -> bytes:
     return struct.pack("<BQ", opcode, len(body)) + body
 
 
+class _OpenChunk:
+    """Message records of one chunk being built, with their per-channel index."""
+
+    def __init__(self) -> None:
+        self.pieces: list[bytes] = []
+        self.length = 0
+        self.index: dict[int, list[tuple[int, int]]] = {}
+        self.start: int | None = None
+        self.end = 0
+        self.messages = 0
+
+
 class McapWriter:
     """Writes one MCAP file to a binary stream. Use as a context manager, or call finish().
 
     With durable=True (and a real file) every closed chunk is flushed and fsync'd, so what
     reached the writer before the last flush_chunk() survives a crash of the process.
+
+    Channels can be put in chunk groups (add_channel(chunk_group=…)): each group's messages go
+    into chunks of their own, so a reader after one small channel decompresses only its chunks
+    (the recorder keeps the lossless frame batches apart from the bulky per-sample JSON).
     """
 
     def __init__(
@@ -96,7 +112,8 @@ class McapWriter:
         self._start_time: int | None = None
         self._end_time = 0
         self._finished = False
-        self._new_chunk()
+        self._group_of: dict[int, int] = {}  # channel id -> chunk group
+        self._open: dict[int, _OpenChunk] = {}  # chunk group -> its chunk being built
         self._write(MAGIC + _record(OP_HEADER, _string(profile) + _string(library)))
 
     # ---- registration ----
@@ -115,9 +132,16 @@ class McapWriter:
         return schema_id
 
     def add_channel(
-        self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: dict | None = None,
+        *,
+        chunk_group: int = 0,
     ) -> int:
         channel_id = len(self._channels) + 1
+        self._group_of[channel_id] = chunk_group
         body = (
             struct.pack("<HH", channel_id, schema_id)
             + _string(topic)
@@ -148,22 +172,27 @@ class McapWriter:
             pack(OP_MESSAGE, _MESSAGE_FIXED + len(d), channel_id, s, lt, pt) + d
             for d, s, lt, pt in zip(datas, sequences, log_times, publish_times)
         ]
-        base = self._chunk_len
+        group = self._group_of[channel_id]
+        chunk = self._open.get(group)
+        if chunk is None:
+            chunk = self._open[group] = _OpenChunk()
+        base = chunk.length
         sizes = [len(p) for p in pieces]
         offsets = list(accumulate(sizes[:-1], initial=base))
-        index = self._chunk_index.setdefault(channel_id, [])
-        index.extend(zip(log_times, offsets))
-        self._chunk_pieces.extend(pieces)
-        self._chunk_len = base + sum(sizes)
+        chunk.index.setdefault(channel_id, []).extend(zip(log_times, offsets))
+        chunk.pieces.extend(pieces)
+        chunk.length = base + sum(sizes)
         lo, hi = min(log_times), max(log_times)
-        if self._chunk_start is None or lo < self._chunk_start:
-            self._chunk_start = lo
-        if hi > self._chunk_end:
-            self._chunk_end = hi
-        self._chunk_messages += n
+        if chunk.start is None or lo < chunk.start:
+            chunk.start = lo
+        if hi > chunk.end:
+            chunk.end = hi
+        chunk.messages += n
         self._channel_counts[channel_id] += n
-        if self._chunk_len >= self._chunk_size:
-            self.flush_chunk()
+        if chunk.length >= self._chunk_size:
+            self._write_chunk(self._open.pop(group))
+            if self._durable:
+                self._sync()
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         record = _record(OP_METADATA, _string(name) + _string_map(metadata))
@@ -176,21 +205,18 @@ class McapWriter:
             self._sync()
 
     # ---- chunks ----
-    def _new_chunk(self) -> None:
-        self._chunk_pieces: list[bytes] = []
-        self._chunk_len = 0
-        self._chunk_index: dict[int, list[tuple[int, int]]] = {}
-        self._chunk_start: int | None = None
-        self._chunk_end = 0
-        self._chunk_messages = 0
-
     def flush_chunk(self) -> None:
-        """Closes the current chunk (if it holds messages), writes it and its indexes."""
-        if self._chunk_messages == 0:
-            return
-        records = b"".join(self._chunk_pieces)
+        """Closes every open chunk (one per chunk group), writes them with their indexes."""
+        open_chunks, self._open = self._open, {}
+        for _group, chunk in sorted(open_chunks.items()):
+            self._write_chunk(chunk)
+        if open_chunks and self._durable:
+            self._sync()
+
+    def _write_chunk(self, chunk: _OpenChunk) -> None:
+        records = b"".join(chunk.pieces)
         compressed = self._compressor.compress(records) if self._compressor else records
-        start, end = self._chunk_start, self._chunk_end
+        start, end = chunk.start, chunk.end
         body = (
             struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
             + _string(self._compression)
@@ -202,7 +228,7 @@ class McapWriter:
         self._write(chunk_record)
         index_offsets = {}
         index_start = self._offset
-        for channel_id, entries in sorted(self._chunk_index.items()):
+        for channel_id, entries in sorted(chunk.index.items()):
             flat = [x for entry in entries for x in entry]
             payload = struct.pack(f"<{len(flat)}Q", *flat)
             index_offsets[channel_id] = self._offset
@@ -221,13 +247,10 @@ class McapWriter:
                 + struct.pack("<QQ", len(compressed), len(records)),
             )
         )
-        self._message_count += self._chunk_messages
+        self._message_count += chunk.messages
         if self._start_time is None or start < self._start_time:
             self._start_time = start
         self._end_time = max(self._end_time, end)
-        self._new_chunk()
-        if self._durable:
-            self._sync()
 
     # ---- finishing ----
     def finish(self) -> None:

@@ -78,7 +78,11 @@ class RecordingWriter:
                     topic.schema, "jsonschema", layout.schema_bytes(topic.schema)
                 )
             self._channels[topic.topic] = self._mcap.add_channel(
-                topic.topic, "json", schema_ids[topic.schema], {"description": topic.description}
+                topic.topic,
+                "json",
+                schema_ids[topic.schema],
+                {"description": topic.description},
+                chunk_group=topic.chunk_group,
             )
         self._mcap.add_metadata(layout.META_SESSION, session.to_metadata())
         self.device: DeviceInfo | None = None

@@ -15,6 +15,7 @@ The converged index is the sum of the two. For the defaults at 100 Hz that is ab
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,8 +131,12 @@ _compiled_steady_gain = None
 
 
 def _steady_gain_fn():
-    """numba-compiled when available (a tune runs this for hundreds of configurations)."""
+    """numba-compiled once numba is loaded anyway (a tune runs this for hundreds of
+    configurations after a sweep); plain Python for one replay, where loading numba just for
+    this would cost more than the ~10 ms loop."""
     global _compiled_steady_gain
+    if "numba" not in sys.modules:
+        return _steady_gain
     if _compiled_steady_gain is None:
         try:
             import numba
