@@ -111,3 +111,25 @@ def test_uncompressed_chunks_are_readable_too():
     assert [m.data for _, _, m in make_reader(buf).iter_messages()] == [b"{}", b"[]"]
     # The footer's summary CRC is computed (not left 0).
     assert struct.unpack_from("<I", buf.getvalue(), len(buf.getvalue()) - 12)[0] != 0
+
+
+def test_chunk_groups_keep_channels_in_chunks_of_their_own():
+    buf = io.BytesIO()
+    w = McapWriter(buf)
+    sid = w.add_schema("s", "jsonschema", b"{}")
+    bulky = w.add_channel("/bulky", "json", sid)
+    lean = w.add_channel("/lean", "json", sid, chunk_group=1)
+    for second in range(3):
+        t = list(range(second * 100, second * 100 + 100))
+        w.add_messages(bulky, t, [b'{"x": 1}'] * 100, t)
+        w.add_message(lean, t[0], b"{}", t[0])
+        w.flush_chunk()
+    w.finish()
+    buf.seek(0)
+    reader = make_reader(buf)
+    chunks = reader.get_summary().chunk_indexes
+    assert len(chunks) == 6
+    assert sorted(tuple(c.message_index_offsets) for c in chunks) == [(1,)] * 3 + [(2,)] * 3
+    # and a reader that merges by time still sees every message in order
+    times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=True)]
+    assert times == sorted(times) and len(times) == 303
