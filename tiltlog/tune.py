@@ -33,7 +33,9 @@ from tiltlog.replay import ReplayInputs, prepare
 from tiltlog.sweep import config_label, kalman_grid
 
 OBJECTIVES = ("truth", "reference", "noise")
-MIN_SETTLED_SAMPLES = 50  # a noise figure from fewer samples after convergence means little
+# A configuration must have settled by this share of a recording: judged on less than the
+# rest, it would win by ignoring the accelerometer for as long as the recording lasts.
+MAX_SETTLING_SHARE = 0.5
 DEFAULT_GRID = {"q": "1e-5:1e-1:9log", "q_bias": "1e-5:1e-1:5log", "r": "1e-3:1:7log"}
 
 
@@ -108,7 +110,7 @@ def _score_trial(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> dic
     for i, config in enumerate(configs):
         angle = np.asarray(result.angle[i], dtype=np.float64)
         settled = kalman_convergence(inputs.dt, config, n_samples=len(angle))
-        if settled.index > len(angle) - MIN_SETTLED_SAMPLES:
+        if settled.index > MAX_SETTLING_SHARE * len(angle):
             # This filter is still starting up at the end of the recording: it cannot win.
             noise[i] = response[i] = np.inf
         else:
@@ -178,6 +180,14 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
                 f"No configuration responds within {options.max_settling_s:g} s; allow a "
                 "longer --max-settling or widen the search (--q, --q-bias, --r)."
             )
+    # A filter still starting up when a recording ends has not shown how it behaves: it may
+    # score well only by ignoring the accelerometer. It cannot win any objective.
+    score = np.where(np.isfinite(mean["noise"]), score, np.inf)
+    if not np.isfinite(score).any():
+        raise TiltlogError(
+            "No configuration settles within these recordings; record longer or widen the "
+            "search (--q, --q-bias, --r)."
+        )
     candidates = [
         Candidate(
             config=c,
