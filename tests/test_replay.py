@@ -176,11 +176,12 @@ def test_bad_options_are_refused():
         ReplayOptions(alpha=1.5)
 
 
-def test_a_metric_that_needs_reference_angles_says_so(recordings):
-    inputs = prepare(open_recording(recordings[0]))
-    result = replay_recording(inputs, ReplayOptions(metrics=("accuracy",)))
-    text = format_results([result])
-    assert "no holds with a reference angle" in text or "Accuracy" in text
+def test_ahrs_roll_is_a_replay_filter(recordings):
+    result = replay_recording(prepare(open_recording(recordings[0])),
+                              ReplayOptions(filters=("kalman", "ahrs")))
+    # the stream rests at 10° about x: the AHRS roll settles there as the Kalman does
+    assert abs(np.median(result.estimates["ahrs"][-300:]) - 10.0) < 0.5
+    assert "ahrs" in result.metrics["noise"]
 
 
 def test_a_saturated_gyro_is_reported(tmp_path):
@@ -194,7 +195,7 @@ def test_a_saturated_gyro_is_reported(tmp_path):
         out += enc.sample(1000 + 10_000 * k, struct.pack(bp.RAW_FMT, 0, 0, 16384, 0, gx, 0, 0),
                           0.0)
     path = tmp_path / "jolt.mcap"
-    record_bytes(path, bytes(out))
+    record_bytes(path, bytes(out), session=Session(experiment="static"))
     result = replay_recording(prepare(open_recording(path)))
     assert any("gyro saturated on 10 samples" in w for w in result.warnings)
     assert not any("accelerometer saturated" in w for w in result.warnings)

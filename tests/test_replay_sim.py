@@ -19,7 +19,7 @@ from tiltlog.firmware import config as fwconfig
 from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics.noise import kalman_convergence
 from tiltlog.reader import open_recording
-from tiltlog.replay import ReplayOptions, prepare, replay_recording
+from tiltlog.replay import ReplayError, ReplayOptions, prepare, replay_recording
 from tiltlog.replay_report import format_results
 from tiltlog.replay_run import ReplayRequest, run_replay
 from tiltlog.session import Session
@@ -163,14 +163,8 @@ def test_accuracy_without_reference_angles_says_how_to_give_them(tmp_path):
     data, _ = board_stream(600, truth=False, angle_deg=12.0)
     path = tmp_path / "noref.mcap"
     record_bytes(path, data, session=Session(experiment="static"))
-    result = replay_recording(prepare(open_recording(path)), ReplayOptions(metrics=("accuracy",)))
-    for holds in result.metrics["accuracy"].values():
-        assert all(h.error_deg is None for h in holds)
-    text = format_results([result])
-    assert (
-        "Accuracy: no holds with a reference angle (set --ref-angles when recording, "
-        "or mark reference angles with the digit keys)"
-    ) in text
+    with pytest.raises(ReplayError, match="has no reference angles for the accuracy metric"):
+        replay_recording(prepare(open_recording(path)), ReplayOptions(metrics=("accuracy",)))
 
 
 # ---- Exp 4: steps ----------------------------------------------------------------------------

@@ -155,7 +155,11 @@ def replay(
     q_bias: QBiasOpt = None,
     r: ROpt = None,
     filter_: Annotated[
-        str, typer.Option("--filter", help="kalman, complementary, or both: kalman,complementary.")
+        str,
+        typer.Option(
+            "--filter",
+            help="kalman, complementary, ahrs (roll/pitch via imufusion), or several: kalman,ahrs.",
+        ),
     ] = "kalman",
     alpha: Annotated[float, typer.Option(help="Complementary filter: weight on the gyro.")] = 0.98,
     float32: Annotated[

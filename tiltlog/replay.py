@@ -20,7 +20,7 @@ import numpy as np
 from tiltlog import units
 from tiltlog.angles import unwrap_deg
 from tiltlog.device import AXES, DeviceInfo
-from tiltlog.errors import ConfigError
+from tiltlog.errors import ConfigError, TiltlogError
 from tiltlog.filters import ComplementaryConfig, complementary_filter, gyro_integrated_angle
 from tiltlog.kalman import (
     KalmanConfig,
@@ -37,8 +37,12 @@ from tiltlog.references import recording_holds
 from tiltlog.session import Session
 from tiltlog.sweep import config_label
 
-FILTERS = ("kalman", "complementary")
+FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (imufusion)
 BASELINES = ("acc", "gyro", "board")  # always computed: the study's three signals + the board
+
+
+class ReplayError(TiltlogError):
+    """A replay that cannot give what was asked of it."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -187,6 +191,8 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
         for label, angle, b in zip(labels, result.angle, result.final_bias):
             estimates[label] = np.asarray(angle, dtype=np.float64)
             bias[label] = float(b)
+    if "ahrs" in options.filters:
+        estimates["ahrs"] = _ahrs_tilt(inputs, unwrap)
     if "complementary" in options.filters:
         estimates["complementary"] = complementary_filter(
             inputs.acc_angle,
@@ -202,11 +208,19 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
         (kalman_convergence(inputs.dt, c, n_samples=len(inputs.t)).index for c in configs),
         default=0,
     )
-    settled = min(settled, max(len(inputs.t) - 2, 0))
+    warnings: list[str] = []
+    if settled > len(inputs.t) // 2:
+        # Too short to leave the start-up out: score it all, and say so.
+        needed = float(np.sum(inputs.dt[: min(settled, len(inputs.dt))]))
+        warnings.append(
+            f"The recording ({inputs.t[-1]:.1f} s) is too short to leave out the Kalman "
+            f"filter's start-up ({needed:.1f} s); its noise figures include it. Record at least "
+            f"{2 * needed:.0f} s."
+        )
+        settled = 0
     names = list(metric_names(session.experiment, options.metrics))
     if truth is not None and "truth" not in names:
         names.append("truth")
-    warnings: list[str] = []
     metric_inputs = MetricInputs(
         t=inputs.t,
         estimates=estimates,
@@ -221,6 +235,14 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
         truth=truth,
     )
     metrics = compute_metrics(names, metric_inputs)
+    if "accuracy" in metrics and not any(
+        h.error_deg is not None for holds in metrics["accuracy"].values() for h in holds
+    ):
+        raise ReplayError(
+            f"{inputs.path} has no reference angles for the accuracy metric; record with "
+            "--ref-angles 0,30,45,60 (or set reference markers with the digit keys while "
+            "recording), or leave accuracy out with --metrics."
+        )
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
@@ -328,3 +350,20 @@ def saturation_warnings(inputs: ReplayInputs) -> list[str]:
                 f"firmware/config.py for motions this fast."
             )
     return out
+
+
+def _ahrs_tilt(inputs: ReplayInputs, unwrap: bool) -> np.ndarray:
+    """The tilt angle from a full-orientation AHRS (tiltlog.filters.orientation, imufusion):
+    roll for a tilt about x, pitch about y — the study's named future work."""
+    from tiltlog.filters import orientation
+
+    device = inputs.device
+    if device.gyro_axis not in (0, 1):
+        raise ReplayError(
+            "The ahrs filter gives roll (x) and pitch (y); this board tilts "
+            f"about {AXES[device.gyro_axis]}."
+        )
+    result = orientation(inputs.gyro_xyz, units.accel_g(inputs.raw, device), inputs.dt)
+    angle = result.roll if device.gyro_axis == 0 else result.pitch
+    angle = device.gyro_sign * np.asarray(angle, dtype=np.float64)
+    return unwrap_deg(angle) if unwrap else angle
