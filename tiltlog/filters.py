@@ -100,9 +100,7 @@ def _complementary_loop():
             import numba
         except ImportError:
             return _complementary_steps
-        _compiled_complementary = numba.njit(cache=True, error_model="numpy")(
-            _complementary_steps
-        )
+        _compiled_complementary = numba.njit(cache=True, error_model="numpy")(_complementary_steps)
     return _compiled_complementary
 
 

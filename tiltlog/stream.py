@@ -476,8 +476,9 @@ class StreamDecoder:
             time_ns = np.empty(1, dtype=np.int64)
             boot = np.empty(1, dtype=np.int32)
             one = np.array([seq], dtype=np.uint16)
-            self._clocked(one, np.array([values[0]], dtype=np.int64), 0, 1, time_ns, boot,
-                          events, index)
+            self._clocked(
+                one, np.array([values[0]], dtype=np.int64), 0, 1, time_ns, boot, events, index
+            )
             return Status(seq, values[0], int(time_ns[0]), int(boot[0]), *values[1:])
         if ftype == bp.HELLO and size >= bp.HELLO_SIZE:
             info = bp.unpack_hello(payload)
@@ -593,6 +594,7 @@ def _sample_run(buf: bytes | bytearray, mv: memoryview, p: int, n: int) -> tuple
         q = stop
     return end, False
 
+
 def decode_all(data: bytes | bytearray | memoryview) -> Batch:
     """Decode a whole capture at once (feed + finish), e.g. for tests and tools."""
     dec = StreamDecoder()
@@ -610,8 +612,10 @@ def merge_batches(batches: list[Batch]) -> Batch:
         offset += len(batch.samples)
     parts = [b.samples for b in batches]
     samples = SampleBlock(
-        *(np.concatenate([getattr(p, name) for p in parts]) for name in
-          ("seq", "t_us", "raw", "angle", "time_ns", "boot")),
+        *(
+            np.concatenate([getattr(p, name) for p in parts])
+            for name in ("seq", "t_us", "raw", "angle", "time_ns", "boot")
+        ),
         frames=b"".join(p.frames for p in parts),
     )
     return Batch(samples, tuple(events), batches[-1].stats)

@@ -29,17 +29,22 @@ def read_exactly(port, n: int, *, limit_s: float = 60.0) -> bytes:
 
 
 def test_pyserial_opens_the_pty_by_path_and_reads_the_sim_url_bytes():
+    hello_size = bp.OVERHEAD + bp.HELLO_SIZE
     via_url = open_sim(URL, timeout=None)
-    hello = via_url.read(bp.OVERHEAD + bp.HELLO_SIZE)
+    hello = via_url.read(hello_size)
     via_url.write(COMMANDS)
-    expected = hello + via_url.read(N)
+    expected = via_url.read(N)
 
     with PtyBridge.from_url(URL) as bridge:
         assert stat.S_ISCHR(os.stat(bridge.path).st_mode)
         with serial.Serial(bridge.path, timeout=0.5) as port:
-            got = read_exactly(port, bp.OVERHEAD + bp.HELLO_SIZE)
+            # The power-on HELLO is written as the bridge starts; pyserial flushes the input
+            # when it opens the port, so it arrives whole or not at all (a real board's boot
+            # HELLO is lost the same way when the host opens the port late).
+            boot = read_exactly(port, hello_size, limit_s=2.0)
+            assert boot in (hello, b"")
             port.write(COMMANDS)  # one write, while the board idles: it reads them together
-            got += read_exactly(port, N)
+            got = read_exactly(port, N)
     assert len(got) == len(expected)
     assert got == expected
 

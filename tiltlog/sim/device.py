@@ -76,10 +76,18 @@ _REPL_BANNER = (
 # as numpy rows, since one Encoder call per sample would be a quarter of the loop's time.
 # The layout is derived from the protocol module's formats (and a test compares the bytes).
 _TRUTH_FRAME_SIZE = bp.OVERHEAD + bp.TRUTH_SIZE
-_TRUTH_ROW = np.dtype([
-    ("sync", "S2"), ("len", "u1"), ("type", "u1"), ("seq", "<u2"),
-    ("t_us", "<u4"), ("angle", "<f4"), ("rate", "<f4"), ("crc", "<u4"),
-])
+_TRUTH_ROW = np.dtype(
+    [
+        ("sync", "S2"),
+        ("len", "u1"),
+        ("type", "u1"),
+        ("seq", "<u2"),
+        ("t_us", "<u4"),
+        ("angle", "<f4"),
+        ("rate", "<f4"),
+        ("crc", "<u4"),
+    ]
+)
 assert bp.HEADER_FMT == "<BBH" and bp.TRUTH_FMT == "<Iff"
 assert _TRUTH_ROW.itemsize == _TRUTH_FRAME_SIZE
 _TRUTH_BLANK = bytes(_TRUTH_FRAME_SIZE)
@@ -97,8 +105,7 @@ def pack_truth_frames(seq, t_us, angle_deg, rate_dps) -> bytes:
     rows["rate"] = rate_dps
     view = memoryview(rows.tobytes())
     size = _TRUTH_FRAME_SIZE
-    rows["crc"] = [crc32(view[i + 2 : i + size - bp.CRC_SIZE])
-                   for i in range(0, len(view), size)]
+    rows["crc"] = [crc32(view[i + 2 : i + size - bp.CRC_SIZE]) for i in range(0, len(view), size)]
     return rows.tobytes()
 
 
@@ -273,9 +280,7 @@ class SimulatedDevice:
 
     @property
     def fault_counts(self) -> FaultCounts:
-        return self._counts.snapshot(
-            unplugged=self._unplugged, eio=self.hardware.i2c.eio_injected
-        )
+        return self._counts.snapshot(unplugged=self._unplugged, eio=self.hardware.i2c.eio_injected)
 
     @property
     def virtual_time_s(self) -> float:
@@ -285,8 +290,9 @@ class SimulatedDevice:
     @property
     def waiting_for_host(self) -> bool:
         """At max speed: the board is idle (or at the REPL) and virtual time stands still."""
-        return self._max_speed and (self._frozen or self.firmware is None
-                                    or not self.firmware.running)
+        return self._max_speed and (
+            self._frozen or self.firmware is None or not self.firmware.running
+        )
 
     @property
     def realtime(self) -> bool:
@@ -361,15 +367,20 @@ class SimulatedDevice:
         # What boot() in firmware/main.py does, with the simulated bus, clock and port.
         self.boots += 1
         self.firmware = None
-        fw = Firmware(self._i2c, self.board_clock, self._port, config=self._fw_config,
-                      uid=self._uid)
+        fw = Firmware(
+            self._i2c, self.board_clock, self._port, config=self._fw_config, uid=self._uid
+        )
         try:
             fw.start()
         except OSError as err:  # SensorError: the board prints why and falls back to the REPL
-            self._print(b"tiltlog firmware: %s\r\n" % str(err.args[0] if err.args else err)
-                        .encode())
+            self._print(
+                b"tiltlog firmware: %s\r\n" % str(err.args[0] if err.args else err).encode()
+            )
             wiring = "wiring (config.py): SDA GP%d, SCL GP%d on I2C%d\r\n" % (
-                fwconfig.SDA_PIN, fwconfig.SCL_PIN, fwconfig.I2C_ID)
+                fwconfig.SDA_PIN,
+                fwconfig.SCL_PIN,
+                fwconfig.I2C_ID,
+            )
             self._print(wiring.encode() + _REPL_BANNER)
             return
         self.firmware = fw
@@ -421,8 +432,9 @@ class SimulatedDevice:
                 postponed = False
                 deadline = step()
                 now = phys._now_ns
-                wait = ((deadline - ((board.offset_us + now // 1_000) & _MASK) + _HALF)
-                        & _MASK) - _HALF
+                wait = (
+                    (deadline - ((board.offset_us + now // 1_000) & _MASK) + _HALF) & _MASK
+                ) - _HALF
                 t = (now // 1_000 + wait) * 1_000 if wait > 0 else now
                 if not fw.running:
                     break

@@ -33,8 +33,9 @@ def build_hardware(
 ) -> SimulatedHardware:
     """The board for ``scenario``: its seed and noise scale go into the sensor model."""
     base = params if params is not None else SensorParams()
-    model = SensorModel(scenario.truth, base.scaled(base.noise_scale * scenario.noise_scale),
-                        seed=scenario.seed)
+    model = SensorModel(
+        scenario.truth, base.scaled(base.noise_scale * scenario.noise_scale), seed=scenario.seed
+    )
     clock = VirtualClock(call_cost_ns=call_cost_ns, start_us=start_us)
     chip = EmulatedMPU6050(model, clock)
     i2c = EmulatedI2C(clock, [chip], freq=i2c_freq, eio=eio)

@@ -39,8 +39,7 @@ class PtyBridge:
         self.path = os.ttyname(self._slave)
         self._stop = threading.Event()
         self.error: BaseException | None = None  # what ended the thread, if not close()
-        self._thread = threading.Thread(target=self._serve, name="tiltlog-pty-bridge",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._serve, name="tiltlog-pty-bridge", daemon=True)
         self._thread.start()
 
     @classmethod

@@ -212,13 +212,25 @@ _COMMON = {"seed": (_seed, "0"), "noise": (_non_negative, "1")}
 _OPTIONS: dict[str, dict[str, tuple[Callable[[str, str], Any], str | None]]] = {
     "static": {"duration": (_positive, "30"), "angle": (_any_number, "0")},
     "long": {"duration": (_positive, "120"), "angle": (_any_number, "0")},
-    "angles": {"angles": (_angle_list, "0,30,45,60"), "hold": (_positive, "10"),
-               "move": (_positive, "3")},
-    "steps": {"angles": (_angle_list, "0,30,45,60"), "hold": (_positive, "5"),
-              "move": (_positive, "0.15")},
-    "wheel": {"rpm": (_non_negative, "30"), "radius": (_non_negative, "0.1"),
-              "mode": (_mode, "motor"), "duration": (_positive, "30"), "rest": (_non_negative, "2"),
-              "spinup": (_non_negative, "1"), "decay": (_positive, "8")},
+    "angles": {
+        "angles": (_angle_list, "0,30,45,60"),
+        "hold": (_positive, "10"),
+        "move": (_positive, "3"),
+    },
+    "steps": {
+        "angles": (_angle_list, "0,30,45,60"),
+        "hold": (_positive, "5"),
+        "move": (_positive, "0.15"),
+    },
+    "wheel": {
+        "rpm": (_non_negative, "30"),
+        "radius": (_non_negative, "0.1"),
+        "mode": (_mode, "motor"),
+        "duration": (_positive, "30"),
+        "rest": (_non_negative, "2"),
+        "spinup": (_non_negative, "1"),
+        "decay": (_positive, "8"),
+    },
     "file": {"path": (_text, None), "radius": (_non_negative, "0")},
 }
 SCENARIO_NAMES = tuple(_OPTIONS)
@@ -259,8 +271,14 @@ def _resolve(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
 def _held(name: str, experiment: int, o: dict[str, Any]) -> Scenario:
     hold = Hold(0.0, o["duration"], o["angle"])
     return Scenario(
-        name, experiment, o["duration"], o["seed"], o["noise"], SegmentMotion([hold]),
-        reference_angles_deg=(o["angle"],), holds=(hold,),
+        name,
+        experiment,
+        o["duration"],
+        o["seed"],
+        o["noise"],
+        SegmentMotion([hold]),
+        reference_angles_deg=(o["angle"],),
+        holds=(hold,),
     )
 
 
@@ -273,8 +291,15 @@ def _sequence(name: str, experiment: int, o: dict[str, Any]) -> Scenario:
     steps = tuple(h.end_s for h in holds[:-1])
     refs = tuple(dict.fromkeys(o["angles"]))
     return Scenario(
-        name, experiment, duration, o["seed"], o["noise"], SegmentMotion(holds),
-        reference_angles_deg=refs, holds=tuple(holds), step_times_s=steps,
+        name,
+        experiment,
+        duration,
+        o["seed"],
+        o["noise"],
+        SegmentMotion(holds),
+        reference_angles_deg=refs,
+        holds=tuple(holds),
+        step_times_s=steps,
     )
 
 
@@ -283,8 +308,15 @@ def _wheel(o: dict[str, Any]) -> Scenario:
     motion = WheelMotion(o["rest"], o["spinup"], o["rpm"] * 6.0, o["radius"], decay)
     rest = (Hold(0.0, o["rest"], 0.0),) if o["rest"] > 0 else ()
     return Scenario(
-        "wheel", 5, o["duration"], o["seed"], o["noise"], motion,
-        holds=rest, step_times_s=(o["rest"],), radius_m=o["radius"],
+        "wheel",
+        5,
+        o["duration"],
+        o["seed"],
+        o["noise"],
+        motion,
+        holds=rest,
+        step_times_s=(o["rest"],),
+        radius_m=o["radius"],
     )
 
 
@@ -292,7 +324,13 @@ def _from_file(o: dict[str, Any]) -> Scenario:
     time_s, angle_deg = load_angle_table(Path(o["path"]))
     motion = TableMotion(time_s, angle_deg, o["radius"])
     return Scenario(
-        "file", None, float(time_s[-1]), o["seed"], o["noise"], motion, radius_m=o["radius"],
+        "file",
+        None,
+        float(time_s[-1]),
+        o["seed"],
+        o["noise"],
+        motion,
+        radius_m=o["radius"],
     )
 
 
