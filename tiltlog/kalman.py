@@ -186,15 +186,25 @@ def kalman_reference(
     float32 scalar, so each operation rounds exactly as the board's.
     """
     f = np.float32 if precision == "float32" else float
+    run = _scalar_filter([f(x) for x in acc_angle], [f(x) for x in gyro_rate],
+                         [f(x) for x in dt], config, f, wrap_innovation)  # fmt: skip
+    return [float(a) for a in run[0]], [float(b) for b in run[1]]
+
+
+def _scalar_filter(acc, rate, dt, config: KalmanConfig, f, wrap_innovation: bool):
+    """The filter over lists of f-typed scalars (float, or numpy float32 to round as the board).
+
+    Returns (angles, biases, gains K0, final (P00, P01, P10, P11)); the angle is unwrapped.
+    """
     qa, qb, r = f(config.q_angle), f(config.q_bias), f(config.r_measure)
     half, full = f(180.0), f(360.0)
-    angle, bias = f(acc_angle[0]), f(0.0)
+    angle, bias = acc[0], f(0.0)
     p00 = p01 = p10 = p11 = f(0.0)
-    angles, biases = [float(angle)], [float(bias)]
-    for i in range(1, len(acc_angle)):
-        new_angle, new_rate, step = f(acc_angle[i]), f(gyro_rate[i]), f(dt[i])
-        rate = new_rate - bias
-        angle += step * rate
+    angles, biases, gains = [angle], [bias], [f(0.0)]
+    for i in range(1, len(acc)):
+        new_angle, new_rate, step = acc[i], rate[i], dt[i]
+        rate_i = new_rate - bias
+        angle += step * rate_i
         p00 += step * (step * p11 - p01 - p10 + qa)
         p01 -= step * p11
         p10 -= step * p11
@@ -212,9 +222,10 @@ def kalman_reference(
         p01 -= k0 * p01_old
         p10 -= k1 * p00_old
         p11 -= k1 * p01_old
-        angles.append(float(angle))
-        biases.append(float(bias))
-    return angles, biases
+        angles.append(angle)
+        biases.append(bias)
+        gains.append(k0)
+    return angles, biases, gains, (p00, p01, p10, p11)
 
 
 def board_acc_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:
@@ -397,45 +408,23 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
 
 def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
                  out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
-    """The same steps as a plain Python loop per configuration: fast for a few configurations
-    and short recordings, when loading numba would cost more than the work itself."""
-    keep_history = out_bias.shape[0] > 0
-    f = np.float32 if acc.dtype == np.float32 else float  # float32 scalars round as the board
-    accs = [f(x) for x in acc] if f is np.float32 else acc.tolist()
-    rates = [f(x) for x in rate] if f is np.float32 else rate.tolist()
-    steps = [f(x) for x in dt] if f is np.float32 else dt.tolist()
-    h, full_turn = f(half), f(full)
+    """The loop signature of the fast paths around the scalar reference filter: for a few
+    configurations over a short recording, faster than loading numba (SMALL_WORK)."""
+    float32 = acc.dtype == np.float32
+    f = np.float32 if float32 else float  # float32 scalars round as the board
+    as_list = (lambda a: [f(x) for x in a]) if float32 else (lambda a: a.tolist())
+    accs, rates, steps = as_list(acc), as_list(rate), as_list(dt)
+    wrap = bool(np.isfinite(half))  # half = +inf is the fast paths' "no innovation wrap"
     for c in range(q_angle.shape[0]):
-        qa, qb, r = f(q_angle[c]), f(q_bias[c]), f(r_measure[c])
-        a, b = f(angle[c]), f(bias[c])
-        q00, q01, q10, q11 = f(p00[c]), f(p01[c]), f(p10[c]), f(p11[c])
-        angles, biases, gains = [a], [b], [f(0.0)]
-        for i in range(1, len(accs)):
-            step = steps[i]
-            a = a + step * (rates[i] - b)
-            q00 += step * (step * q11 - q01 - q10 + qa)
-            q01 -= step * q11
-            q10 -= step * q11
-            q11 += qb * step
-            s = q00 + r
-            k0 = q00 / s
-            k1 = q10 / s
-            y = accs[i] - a
-            if y >= h or y < -h:
-                y = (y + h) % full_turn - h  # floored, as the firmware's %
-            a += k0 * y
-            b += k1 * y
-            q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
-            angles.append(a)
-            if keep_history:
-                biases.append(b)
-                gains.append(k0)
+        config = KalmanConfig(q_angle=float(q_angle[c]), q_bias=float(q_bias[c]),
+                              r_measure=float(r_measure[c]))  # fmt: skip
+        angles, biases, gains, p = _scalar_filter(accs, rates, steps, config, f, wrap)
         out_angle[:, c] = angles
-        if keep_history:
+        if out_bias.shape[0]:
             out_bias[1:, c] = biases[1:]
             out_gain[1:, c] = gains[1:]
-        angle[c], bias[c] = a, b
-        p00[c], p01[c], p10[c], p11[c] = q00, q01, q10, q11
+        angle[c], bias[c] = angles[-1], biases[-1]
+        p00[c], p01[c], p10[c], p11[c] = p
 
 
 _compiled_loops: dict[tuple[bool, bool], object] = {}
