@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
+import struct
 
 import numpy as np
 import pytest
 
 from tests.realclients import check_mcap
-from tests.streams_for_recording import board_stream
+from tests.streams_for_recording import HELLO, board_stream
 from tests.test_export import _check_in_r
 from tests.test_recording_writer import record_bytes
 from tiltlog import layout
@@ -62,22 +64,18 @@ def test_static_metrics_and_truth_are_reported_per_estimate(recordings):
 def test_board_reproduction_is_exact_for_the_board_filter(tmp_path):
     """A stream whose angles come from the firmware's own filter is reproduced bit for bit."""
     enc = bp.Encoder()
-    hello = dict(__import__("tests.streams_for_recording", fromlist=["HELLO"]).HELLO)
+    hello = dict(HELLO)
     out = bytearray(enc.hello(hello))
     rng = np.random.default_rng(4)
     filt = Kalman(
         np.float32(hello["q_angle"]), np.float32(hello["q_bias"]), np.float32(hello["r_measure"])
     )
-    import math
-    import struct
-
     t = 5000
     for k in range(800):
         ay = int(8000 + rng.integers(-30, 30))
         az = int(14000 + rng.integers(-30, 30))
         gx = int(12 + rng.integers(-5, 5))
         raw = struct.pack(bp.RAW_FMT, 0, ay, az, -1000, gx, 0, 0)
-        acc = np.float32(math.degrees(math.atan2(np.float32(ay), np.float32(az))))
         acc = np.arctan2(np.float32(ay), np.float32(az)) * (np.float32(180.0) / np.float32(math.pi))
         rate = (np.float32(1) * (np.float32(gx) - np.float32(hello["gyro_bias_x"]))) / np.float32(
             hello["gyro_lsb_per_dps"]
@@ -177,23 +175,21 @@ def test_bad_options_are_refused():
 
 
 def test_ahrs_roll_is_a_replay_filter(recordings):
-    result = replay_recording(prepare(open_recording(recordings[0])),
-                              ReplayOptions(filters=("kalman", "ahrs")))
+    result = replay_recording(
+        prepare(open_recording(recordings[0])), ReplayOptions(filters=("kalman", "ahrs"))
+    )
     # the stream rests at 10° about x: the AHRS roll settles there as the Kalman does
     assert abs(np.median(result.estimates["ahrs"][-300:]) - 10.0) < 0.5
     assert "ahrs" in result.metrics["noise"]
 
 
 def test_a_saturated_gyro_is_reported(tmp_path):
-    import struct
-
     enc = bp.Encoder()
-    hello = dict(__import__("tests.streams_for_recording", fromlist=["HELLO"]).HELLO)
+    hello = dict(HELLO)
     out = bytearray(enc.hello(hello))
     for k in range(300):
         gx = 32767 if 100 <= k < 110 else 12  # a jolt faster than ±250 °/s
-        out += enc.sample(1000 + 10_000 * k, struct.pack(bp.RAW_FMT, 0, 0, 16384, 0, gx, 0, 0),
-                          0.0)
+        out += enc.sample(1000 + 10_000 * k, struct.pack(bp.RAW_FMT, 0, 0, 16384, 0, gx, 0, 0), 0.0)
     path = tmp_path / "jolt.mcap"
     record_bytes(path, bytes(out), session=Session(experiment="static"))
     result = replay_recording(prepare(open_recording(path)))
