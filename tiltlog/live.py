@@ -52,14 +52,18 @@ class LiveDisplay:
         from rich.console import Console
         from rich.live import Live
         from rich.panel import Panel
+        from rich.text import Text
 
         self._panel = Panel
+        self._text = Text
         self._live = Live(console=Console(stderr=True), auto_refresh=False, transient=False)
         self._live.__enter__()
         return self
 
     def update(self, state) -> None:
-        self._live.update(self._panel(render_status(state), title="tiltlog record"), refresh=True)
+        # Text, not a markup string: "[m] mark" must print as typed, not as a rich tag.
+        panel = self._panel(self._text(render_status(state)), title="tiltlog record")
+        self._live.update(panel, refresh=True)
 
     def __exit__(self, *exc) -> None:
         self._live.__exit__(*exc)
