@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up, from nothing, everything the tests need, then runs them:
 #   the package with its test extras in .venv, the Node real clients (tests/js, from the
-#   lockfile), and R (Debian's r-base-core) for the CSV checks. Extra arguments go to pytest.
+#   lockfile), R (Debian's r-base-core) for the CSV checks and tmux for the live panel test.
+#   Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,11 +16,16 @@ echo "test.sh: installing tiltlog[test] into .venv"
 
 bash scripts/install_js.sh
 
-if ! command -v Rscript >/dev/null 2>&1; then
-  echo "test.sh: installing R (r-base-core) for the CSV tests"
+# Debian packages the real-client tests use: R reads the CSV exports, tmux is the terminal
+# the live record panel is driven in.
+missing=()
+command -v Rscript >/dev/null 2>&1 || missing+=(r-base-core)
+command -v tmux >/dev/null 2>&1 || missing+=(tmux)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "test.sh: installing ${missing[*]}"
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends r-base-core >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
 echo "test.sh: ruff"
