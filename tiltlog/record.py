@@ -10,6 +10,7 @@ optional collaborators (tiltlog.live), so the same loop runs under tests without
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import signal
 import threading
 import time
@@ -247,6 +248,11 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
     path = options.output or default_output_path(session, datetime.now())
     check_output_path(path, force=options.force)
     port = open_port(options.port)
+    scenario_end = getattr(port, "scenario_duration_s", None)
+    if options.duration_s is None and scenario_end is not None:
+        # The simulated device plays a scenario of known length (at full speed, by default):
+        # without --duration, the recording is that scenario.
+        options = dataclasses.replace(options, duration_s=float(scenario_end))
     if display is None and options.live:
         from tiltlog.live import LiveDisplay
 
