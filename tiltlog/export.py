@@ -31,7 +31,7 @@ from tiltlog.csv_out import check_output_path, write_series_csv
 from tiltlog.errors import TiltlogError
 from tiltlog.filters import gyro_integrated_angle
 from tiltlog.reader import Recording, open_recording, truth_columns
-from tiltlog.references import holds_from_truth
+from tiltlog.references import nearest_samples, recording_holds
 
 __all__ = [
     "ExportError",
@@ -126,11 +126,9 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
     truth = recording.load_truth()
     markers = recording.load_markers()
     truth_angle, truth_rate = truth_columns(samples.device_time_ns, truth)
-    # Reference markers win (as in tiltlog.references); else a simulation's truth holds.
-    has_reference_markers = any(m.reference_angle_deg is not None for m in markers)
-    holds = ()
-    if truth is not None and not has_reference_markers:
-        holds = holds_from_truth(samples.device_time_ns / 1e9, truth_angle)
+    holds = recording_holds(
+        samples.device_time_ns / 1e9, truth_angle if truth is not None else None, markers
+    )
     groups = _resolve_groups(
         options.topics,
         has_data={"truth": truth is not None, "markers": bool(markers or holds)},
@@ -159,7 +157,7 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
     if "truth" in groups:
         cols["truth_angle_deg"], cols["truth_rate_dps"] = truth_angle, truth_rate
     if "markers" in groups:
-        cols["reference_angle_deg"] = _reference_column(time_s, markers, holds)
+        cols["reference_angle_deg"] = _reference_column(time_s, holds)
         cols["marker"] = _marker_column(time_s, markers)
     if "imu" in groups:
         cols.update(zip(RAW_NAMES, raw.T, strict=True))
@@ -225,39 +223,21 @@ def _row_range(
     return lo, hi
 
 
-def _nearest_rows(time_s: np.ndarray, t: np.ndarray) -> np.ndarray:
-    right = np.clip(np.searchsorted(time_s, t), 0, len(time_s) - 1)
-    left = np.clip(right - 1, 0, len(time_s) - 1)
-    return np.where(np.abs(time_s[left] - t) <= np.abs(time_s[right] - t), left, right)
-
-
 def _marker_column(time_s: np.ndarray, markers) -> np.ndarray:
     """Each marker's label on the sample nearest its time (labels sharing a row joined by ;)."""
     out = np.full(len(time_s), None, dtype=object)
     if markers:
-        rows = _nearest_rows(time_s, np.array([m.device_time_s for m in markers]))
+        rows = nearest_samples(time_s, np.array([m.device_time_s for m in markers]))
         for row, marker in zip(rows, markers, strict=True):
             out[row] = marker.label if out[row] is None else f"{out[row]}; {marker.label}"
     return out
 
 
-def _reference_column(time_s: np.ndarray, markers, holds) -> np.ndarray:
-    """The reference angle in force at each sample, as replay's metrics see it.
-
-    A simulated recording's holds, read from its truth (the reference inside each hold, NA
-    between); else each marker with a reference angle sets it from its sample on, until the
-    next such marker. A marker without an angle (a note) leaves it unchanged.
-    """
+def _reference_column(time_s: np.ndarray, holds) -> np.ndarray:
+    """The reference angle in force at each sample, NA where none: the holds replay's metrics
+    use (tiltlog.references — reference markers, else a simulation's truth), in time order, so
+    a later hold wins a shared sample."""
     ref = np.full(len(time_s), np.nan)
-    if holds:
-        for hold in holds:
-            ref[(time_s >= hold.start_s) & (time_s <= hold.end_s)] = hold.reference_deg
-        return ref
-    with_angle = [m for m in markers if m.reference_angle_deg is not None]
-    if not with_angle:
-        return ref
-    rows = _nearest_rows(time_s, np.array([m.device_time_s for m in with_angle]))
-    for row, marker in zip(rows, with_angle, strict=True):
-        ref[row] = marker.reference_angle_deg  # in time order: a later one on a row wins
-    last_set = np.maximum.accumulate(np.where(np.isnan(ref), -1, np.arange(len(ref))))
-    return np.where(last_set >= 0, ref[np.maximum(last_set, 0)], np.nan)
+    for hold in holds:
+        ref[(time_s >= hold.start_s) & (time_s <= hold.end_s)] = hold.reference_deg
+    return ref

@@ -25,7 +25,7 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.ports import open_port
 from tiltlog.recording_writer import LOG_INFO, LOG_WARNING, RecordingWriter
 from tiltlog.session import Session, check_output_path, default_output_path, utc_now_iso
-from tiltlog.stream import Ack, Error, Hello, Reset, StreamDecoder, TextLine
+from tiltlog.stream import Ack, Error, Reset, StreamDecoder, TextLine
 
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
@@ -136,7 +136,6 @@ class _Link:
         self.commands = CommandEncoder()
         self.text_seen: list[str] = []
         self.replies: dict[int, object] = {}
-        self.hellos = 0
         self.resets_to_handle = 0  # board resets seen: it idles again until told to stream
 
     def send(self, encoded: tuple[int, bytes]) -> int:
@@ -163,8 +162,6 @@ class _Link:
         for _index, record in batch.events:
             if isinstance(record, (Ack, Error)):
                 self.replies[record.cmd_seq] = record
-            elif isinstance(record, Hello):
-                self.hellos += 1
             elif isinstance(record, Reset):
                 self.resets_to_handle += 1
             elif isinstance(record, TextLine) and len(self.text_seen) < 20:

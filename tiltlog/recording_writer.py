@@ -35,15 +35,13 @@ class DiskFullError(TiltlogError):
 
 def link_summary(stats: LinkStats, samples: int, duration_s: float) -> dict[str, str]:
     """The link counters as the tiltlog.link_summary metadata record (all text)."""
-    expected = stats.frames_ok + stats.frames_lost
-    loss = 100.0 * stats.frames_lost / expected if expected else 0.0
     return {
         "samples": str(samples),
         "duration_s": repr(duration_s),  # device time from the first to the last sample
         "frames_ok": str(stats.frames_ok),
         "frames_lost": str(stats.frames_lost),
         "sequence_gaps": str(stats.seq_gaps),
-        "loss_percent": f"{loss:.4f}",
+        "loss_percent": f"{stats.loss_percent:.4f}",
         "crc_errors": str(stats.crc_failures),
         "frames_truncated": str(stats.frames_truncated),
         "frames_malformed": str(stats.frames_malformed),
@@ -350,7 +348,6 @@ class RecordingWriter:
         )
 
     def link(self, stats: LinkStats, elapsed_s: float, rate_hz: float, host_ns: int) -> None:
-        expected = stats.frames_ok + stats.frames_lost
         values = {
             "device_time_s": self.duration_s,
             "elapsed_s": elapsed_s,
@@ -363,7 +360,7 @@ class RecordingWriter:
             "text_lines": stats.text_lines,
             "resets": stats.resets,
             "bytes_received": stats.bytes_in,
-            "loss_percent": 100.0 * stats.frames_lost / expected if expected else 0.0,
+            "loss_percent": stats.loss_percent,
         }
         self._write_plain(layout.LINK, self._host_log_time(host_ns), values, host_ns)
 

@@ -31,20 +31,32 @@ def holds_from_truth(t: np.ndarray, truth: np.ndarray, *, min_s: float = MIN_HOL
     return tuple(holds)
 
 
-def holds_from_markers(markers) -> tuple:
-    """Each marker with a reference angle starts a hold that lasts until the next one."""
+def holds_from_markers(markers, t: np.ndarray) -> tuple:
+    """Each marker with a reference angle starts a hold, at the sample nearest its time (the
+    recorder stamps a marker with its latest sample's time, rounded its own way), that lasts
+    until the next one."""
     with_angle = [m for m in markers if m.reference_angle_deg is not None]
-    holds = []
-    for i, m in enumerate(with_angle):
-        end = with_angle[i + 1].device_time_s if i + 1 < len(with_angle) else float("inf")
-        holds.append(Hold(m.device_time_s, end, float(m.reference_angle_deg)))
-    return tuple(holds)
+    if not with_angle or len(t) == 0:
+        return ()
+    starts = [float(t[i]) for i in nearest_samples(t, [m.device_time_s for m in with_angle])]
+    ends = starts[1:] + [float("inf")]
+    return tuple(
+        Hold(s, e, float(m.reference_angle_deg)) for s, e, m in zip(starts, ends, with_angle)
+    )
+
+
+def nearest_samples(t: np.ndarray, times) -> np.ndarray:
+    """Index of the sample nearest each time (t sorted)."""
+    times = np.asarray(times, dtype=np.float64)
+    right = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
+    left = np.clip(right - 1, 0, len(t) - 1)
+    return np.where(np.abs(t[left] - times) <= np.abs(t[right] - times), left, right)
 
 
 def recording_holds(t: np.ndarray, truth: np.ndarray | None, markers) -> tuple:
     """The holds of a recording: its reference-angle markers (what the person at the rig
     said) when it has any, else, in a simulated recording, the ones its truth shows."""
-    holds = holds_from_markers(markers)
+    holds = holds_from_markers(markers, t)
     if not holds and truth is not None:
         holds = holds_from_truth(t, truth)
     return holds

@@ -211,6 +211,12 @@ class LinkStats:
     boot: int  # current boot index
     ticks_period: int
 
+    @property
+    def loss_percent(self) -> float:
+        """Frames missing from the sequence, as a share of the frames the board numbered."""
+        expected = self.frames_ok + self.frames_lost
+        return 100.0 * self.frames_lost / expected if expected else 0.0
+
 
 @dataclass(frozen=True, slots=True)
 class Batch:
