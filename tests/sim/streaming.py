@@ -73,6 +73,19 @@ class Capture:
         return self.of(Truth)
 
 
+def capture(url: str, seconds: float, *, drain: bool = False) -> Capture:
+    """Opens url, takes the boot bytes, starts streaming and pumps `seconds` of virtual time;
+    with drain, also what the last slice left in the port."""
+    port = open_sim(url)
+    cap = Capture(port)
+    cap.feed(port.read(4096))
+    cap.start()
+    cap.pump(seconds=seconds)
+    if drain:
+        cap.feed(port.read(65536))
+    return cap
+
+
 def acc_angle_deg(raw: np.ndarray, hello: Hello) -> np.ndarray:
     """The accelerometer angle as the board computes it, with the axes HELLO names."""
     num, den = hello.info["acc_num_axis"], hello.info["acc_den_axis"]

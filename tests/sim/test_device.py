@@ -14,18 +14,9 @@ from tiltlog.sim.device import SimulatedDevice, pack_truth_frames
 from tiltlog.sim.url import parse_sim_url
 from tiltlog.stream import Ack, Hello, Status
 
-from .streaming import Capture, acc_angle_deg, open_sim
+from .streaming import Capture, acc_angle_deg, capture, open_sim
 
 G = 9.80665
-
-
-def streaming(url: str, seconds: float) -> Capture:
-    port = open_sim(url)
-    cap = Capture(port)
-    cap.feed(port.read(4096))
-    cap.start()
-    cap.pump(seconds=seconds)
-    return cap
 
 
 def test_boots_with_hello_then_idles_until_start():
@@ -47,7 +38,7 @@ def test_boots_with_hello_then_idles_until_start():
 
 
 def test_static_noise_of_the_accelerometer_angle_matches_the_model():
-    cap = streaming("sim://static?rate=100&duration=30&seed=1", 30)
+    cap = capture("sim://static?rate=100&duration=30&seed=1", 30)
     angle = acc_angle_deg(cap.column("raw"), cap.hello())
     expected = static_acc_angle_std_deg()
     assert len(angle) >= 2990
@@ -55,7 +46,7 @@ def test_static_noise_of_the_accelerometer_angle_matches_the_model():
 
 
 def test_a_30_degree_hold_reads_back_within_0_3_degrees():
-    cap = streaming("sim://angles?angles=0,30&hold=4&move=1&rate=200&seed=2", 9.2)
+    cap = capture("sim://angles?angles=0,30&hold=4&move=1&rate=200&seed=2", 9.2)
     hold = cap.port.scenario.holds[1]
     t = cap.column("t_us") * 1e-6  # one boot, no wrap: ticks are seconds since power-on
     angle = acc_angle_deg(cap.column("raw"), cap.hello())
@@ -70,22 +61,22 @@ def test_wheel_centripetal_acceleration_shows_on_the_accelerometer_z_axis():
     # The sensor turns with the wheel at radius r on its +Z side: gravity averages out over
     # whole turns, the centripetal term -w^2 r stays on z. 30 rpm, 0.1 m: -0.1006 g.
     rpm, radius = 60.0, 0.1
-    cap = streaming(f"sim://wheel?rpm={rpm:g}&radius={radius:g}&rest=1&spinup=1&rate=500", 8.2)
+    cap = capture(f"sim://wheel?rpm={rpm:g}&radius={radius:g}&rest=1&spinup=1&rate=500", 8.2)
     lsb = cap.hello().info["accel_lsb_per_g"]
     t = cap.column("t_us") * 1e-6
     az = cap.column("raw")[:, 2] / lsb
     turning = (t >= 3.0) & (t < 8.0)  # five whole turns at 1 turn per second
     omega = rpm / 60 * 2 * np.pi
-    assert az[turning].mean() == pytest.approx(-omega**2 * radius / G, abs=0.005)
+    assert az[turning].mean() == pytest.approx(-(omega**2) * radius / G, abs=0.005)
     assert az[t < 0.9].mean() == pytest.approx(1.0, abs=0.01)  # at rest on top
-    still = streaming("sim://wheel?rpm=60&radius=0&rest=1&spinup=1&rate=500", 8.2)
+    still = capture("sim://wheel?rpm=60&radius=0&rest=1&spinup=1&rate=500", 8.2)
     t0 = still.column("t_us") * 1e-6
     az0 = still.column("raw")[:, 2] / lsb
     assert abs(az0[(t0 >= 3.0) & (t0 < 8.0)].mean()) < 0.005
 
 
 def test_one_truth_frame_per_sample_with_its_seq_and_time():
-    cap = streaming("sim://angles?angles=10,20&hold=1&move=0.5&rate=250&seed=3", 3)
+    cap = capture("sim://angles?angles=10,20&hold=1&move=0.5&rate=250&seed=3", 3)
     seq = cap.column("seq")
     t_us = cap.column("t_us")
     truths = cap.truths()
@@ -206,7 +197,7 @@ def test_realtime_speed_follows_the_wall_clock():
 
 def test_ticks_can_start_near_the_wrap():
     start = (1 << 30) - 1_000_000  # the wrap comes 1 s after power-on
-    cap = streaming(f"sim://static?rate=100&ticks_start={start}", 2)
+    cap = capture(f"sim://static?rate=100&ticks_start={start}", 2)
     t_us = cap.column("t_us")
     assert t_us[0] > start and t_us[-1] < t_us[0]  # it wrapped
     assert np.all(np.diff(cap.column("time_ns")) > 0)

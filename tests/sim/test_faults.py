@@ -12,17 +12,11 @@ from tiltlog.sim.device import READ_DISCONNECTED, WRITE_DISCONNECTED
 from tiltlog.sim.faults import FaultPlan, FaultSpecError, parse_faults
 from tiltlog.stream import Hello, Log, Reset, Status
 
-from .streaming import Capture, open_sim
+from .streaming import Capture, capture, open_sim
 
 
 def run(url: str, seconds: float) -> Capture:
-    port = open_sim(url)
-    cap = Capture(port)
-    cap.feed(port.read(4096))
-    cap.start()
-    cap.pump(seconds=seconds)
-    cap.feed(port.read(65536))  # what the last slice left
-    return cap
+    return capture(url, seconds, drain=True)  # with what the last slice left
 
 
 def assert_link_counts_match(cap: Capture) -> None:
@@ -41,8 +35,12 @@ def assert_link_counts_match(cap: Capture) -> None:
 def test_parse_faults():
     plan = parse_faults("bitflip:2, drop:0.5,stall:5/0.25,reset:9,reset:3,unplug:20,eio_at:1/0.1")
     assert plan == FaultPlan(
-        bitflip_per_s=2.0, drop_per_s=0.5, stalls=((5.0, 0.25),), resets_s=(3.0, 9.0),
-        unplug_s=20.0, eio_windows=((1.0, 0.1),),
+        bitflip_per_s=2.0,
+        drop_per_s=0.5,
+        stalls=((5.0, 0.25),),
+        resets_s=(3.0, 9.0),
+        unplug_s=20.0,
+        eio_windows=((1.0, 0.1),),
     )
     assert parse_faults("") == FaultPlan()
 
@@ -67,8 +65,9 @@ def test_bad_fault_items_are_refused_with_one_sentence(text, message):
 
 
 def test_link_faults_are_counted_exactly():
-    cap = run("sim://static?rate=1000&seed=7&faults=bitflip:30,drop:30,garbage:30,text:15,"
-              "traceback:5", 4)
+    cap = run(
+        "sim://static?rate=1000&seed=7&faults=bitflip:30,drop:30,garbage:30,text:15,traceback:5", 4
+    )
     fc = cap.port.fault_counts
     assert min(fc.bit_errors, fc.dropped_bytes, fc.garbage_runs) > 60
     assert fc.tracebacks > 5 and fc.text_lines > 60 + 4 * 5
@@ -154,8 +153,10 @@ def test_random_eio_bursts_are_counted_by_the_bus():
 
 
 def test_everything_at_once_is_still_counted_exactly():
-    faults = ("bitflip:10,drop:10,garbage:10,text:5,traceback:1,stall:1.5/0.2,stall:3/0.1,"
-              "reset:2.2,eio_at:4/0.03")
+    faults = (
+        "bitflip:10,drop:10,garbage:10,text:5,traceback:1,stall:1.5/0.2,stall:3/0.1,"
+        "reset:2.2,eio_at:4/0.03"
+    )
     cap = run(f"sim://wheel?rate=1000&seed=11&faults={faults}", 5)
     fc = cap.port.fault_counts
     assert fc.resets == 1 and fc.stalls == 2 and fc.eio > 0
@@ -164,8 +165,9 @@ def test_everything_at_once_is_still_counted_exactly():
 
 def test_faults_are_reproducible_with_a_seed():
     def counts(seed: int):
-        return run(f"sim://static?rate=500&seed={seed}&faults=bitflip:20,garbage:20", 2) \
-            .port.fault_counts
+        return run(
+            f"sim://static?rate=500&seed={seed}&faults=bitflip:20,garbage:20", 2
+        ).port.fault_counts
 
     assert counts(1) == counts(1)
     assert counts(1) != counts(2)
