@@ -20,9 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
-from tiltlog import bulk  # noqa: E402
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
-from tiltlog.stream import StreamDecoder  # noqa: E402
+from tiltlog.wire import columns as bulk  # noqa: E402
+from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 
 N_FRAMES = 200_000
 CORRUPT_FRACTION = 0.01

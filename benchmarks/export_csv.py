@@ -18,11 +18,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
 from tests.streams_for_recording import board_stream  # noqa: E402
-from tiltlog.export import ExportOptions, build_table, export_csv  # noqa: E402
-from tiltlog.reader import open_recording  # noqa: E402
-from tiltlog.recording_writer import RecordingWriter  # noqa: E402
-from tiltlog.session import Session  # noqa: E402
-from tiltlog.stream import StreamDecoder  # noqa: E402
+from tiltlog.outputs.export import ExportOptions, build_table, export_csv  # noqa: E402
+from tiltlog.recording.reader import open_recording  # noqa: E402
+from tiltlog.recording.session import Session  # noqa: E402
+from tiltlog.recording.writer import RecordingWriter  # noqa: E402
+from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 
 N_SAMPLES = 100_000
 HOUR_ROWS = 3_600_000

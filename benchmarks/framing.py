@@ -1,7 +1,7 @@
 """Resync cost of the sync-marker framing (this protocol) versus COBS framing, same stream.
 
 Both carry the same bytes per frame (LEN, TYPE, SEQ, payload, CRC-32): the sync-marker frames
-are those of bp.Encoder, decoded by tiltlog.stream.StreamDecoder; the COBS frames are the same
+are those of bp.Encoder, decoded by tiltlog.wire.decoder.StreamDecoder; the COBS frames are the same
 bytes minus the sync, COBS-encoded and ended by 00, decoded by the minimal COBS decoder below
 (written here for the comparison only). The same frames get the same one-bit flips at the same
 byte (1 % of frames). Prints frames/s clean and corrupted and valid frames lost to resync,
@@ -20,9 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
-from tiltlog.bulk import CRC_RESIDUE  # noqa: E402
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
-from tiltlog.stream import StreamDecoder  # noqa: E402
+from tiltlog.wire.columns import CRC_RESIDUE  # noqa: E402
+from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 
 N_FRAMES = 100_000
 CORRUPT_FRACTION = 0.01

@@ -26,9 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a so
 
 from tests.streams_for_recording import HELLO  # noqa: E402
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
-from tiltlog.recording_writer import RecordingWriter  # noqa: E402
-from tiltlog.session import Session  # noqa: E402
-from tiltlog.stream import StreamDecoder  # noqa: E402
+from tiltlog.recording.session import Session  # noqa: E402
+from tiltlog.recording.writer import RecordingWriter  # noqa: E402
+from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 
 RATE = 1000
 READ = 16384  # bytes per feed, like a serial read of a backlog
@@ -47,10 +47,22 @@ def seconds_of_stream(enc: bp.Encoder, second: int) -> bytes:
     for k in range(RATE):
         t = (base + k * 1000) % (1 << 30)
         ay = int(8192 + 40 * math.sin(k / 50))
-        out += enc.sample(t, struct.pack(bp.RAW_FMT, 10, ay, 14189, -1200, 12 + k % 7, -3, 1),
-                          30.0 + 0.001 * (k % 11))
-    out += enc.status({"t_us": t, "uptime_ms": second * 1000, "samples": (second + 1) * RATE,
-                       "overruns": 0, "i2c_errors": 0, "dropped": 0, "loop_max_us": 150})
+        out += enc.sample(
+            t,
+            struct.pack(bp.RAW_FMT, 10, ay, 14189, -1200, 12 + k % 7, -3, 1),
+            30.0 + 0.001 * (k % 11),
+        )
+    out += enc.status(
+        {
+            "t_us": t,
+            "uptime_ms": second * 1000,
+            "samples": (second + 1) * RATE,
+            "overruns": 0,
+            "i2c_errors": 0,
+            "dropped": 0,
+            "loop_max_us": 150,
+        }
+    )
     return bytes(out)
 
 
@@ -83,13 +95,21 @@ def mcap_floor(samples: int, path: Path) -> float:
     import numpy as np
     from mcap.writer import CompressionType, Writer
 
-    from tiltlog import messages  # the very bodies RecordingWriter writes
+    from tiltlog.recording import messages  # the very bodies RecordingWriter writes
 
     n = 1000
     t = np.arange(n) * 1e-3
     raw = np.tile(np.array([10, 8192, 14189, -1200, 12, -3, 1], np.int16), (n, 1))
-    imu = messages.imu_messages(t, np.arange(n) % 65536, np.zeros(n, int), np.arange(n) * 1000,
-                                raw, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n))
+    imu = messages.imu_messages(
+        t,
+        np.arange(n) % 65536,
+        np.zeros(n, int),
+        np.arange(n) * 1000,
+        raw,
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        np.zeros(n),
+    )
     tilt = messages.tilt_messages(t, t, t, t, t)
     with path.open("wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD)
@@ -110,8 +130,9 @@ def mcap_floor(samples: int, path: Path) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=int, default=3600,
-                        help="seconds of 1 kHz data (default: an hour)")
+    parser.add_argument(
+        "--seconds", type=int, default=3600, help="seconds of 1 kHz data (default: an hour)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="tiltlog-bench-") as tmp:
         rec = Path(tmp) / "r.mcap"
@@ -121,15 +142,19 @@ def main() -> None:
     per = busy / samples * 1e6
     per_floor = floor / samples * 1e6
     print(f"{samples} samples ({args.seconds} s at {RATE} Hz), recording {size / 1e6:.1f} MB")
-    print(f"tiltlog decode+convert+write: {per:6.2f} us/sample -> sustains {1e6 / per:9.0f} Hz"
-          f"  (target <= 10 us: {'ok' if per <= 10 else 'MISSED'})")
+    print(
+        f"tiltlog decode+convert+write: {per:6.2f} us/sample -> sustains {1e6 / per:9.0f} Hz"
+        f"  (target <= 10 us: {'ok' if per <= 10 else 'MISSED'})"
+    )
     print(f"mcap Writer floor (2 msgs):   {per_floor:6.2f} us/sample -> {1e6 / per_floor:9.0f} Hz")
     print(f"ratio tiltlog / mcap floor:   {per / per_floor:6.2f}x")
     print(f"headroom at 1 kHz:            {1e6 / per / RATE:6.1f}x real time")
     print("RSS (MB) at seconds of data: " + ", ".join(f"{s}: {m:.1f}" for s, m in rss))
     growth = rss[-1][1] - rss[1][1] if len(rss) > 2 else math.nan
-    print(f"RSS growth after the first {rss[1][0]} s: {growth:+.1f} MB (end/start "
-          f"{rss[-1][1] / rss[0][1]:.2f}x)")
+    print(
+        f"RSS growth after the first {rss[1][0]} s: {growth:+.1f} MB (end/start "
+        f"{rss[-1][1] / rss[0][1]:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

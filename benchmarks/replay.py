@@ -1,11 +1,11 @@
 """Replay speed, each figure beside a baseline measured in the same run.
 
-(a) load: samples/s from a 1 kHz recording into columns (tiltlog.reader's load_samples),
+(a) load: samples/s from a 1 kHz recording into columns (tiltlog.recording.reader's load_samples),
     beside mcap's make_reader(f).iter_messages(topics=["/imu"]) with json.loads per message.
     Target >= 1 M samples/s.
 (b) filter: ns per sample-configuration for 1 and 100 configurations (tiltlog.kalman, the
     numba path) beside the pure-Python loop of the same model (benchmarks/replay_filter.py).
-(c) whole process: `python -m tiltlog.cli replay FILE` of a 2-minute 100 Hz recording, wall
+(c) whole process: `python -m tiltlog replay FILE` of a 2-minute 100 Hz recording, wall
     time, beside the `python -c pass` floor. Target < 1 s.
 
     .venv/bin/python benchmarks/replay.py [--minutes 3]
@@ -28,9 +28,9 @@ sys.path.insert(0, str(HERE))
 from mcap.reader import make_reader  # noqa: E402
 from replay_filter import best_seconds, python_loop_seconds, recording, sweep_configs  # noqa: E402
 
+from tiltlog.cli.simulate import simulate_to_file  # noqa: E402
 from tiltlog.kalman import kalman_filter, numba_available  # noqa: E402
-from tiltlog.reader import open_recording  # noqa: E402
-from tiltlog.simulate import simulate_to_file  # noqa: E402
+from tiltlog.recording.reader import open_recording  # noqa: E402
 
 
 def bench_load(folder: Path, minutes: float) -> None:
@@ -91,9 +91,9 @@ def bench_process(folder: Path) -> None:
     simulate_to_file("long", path, options={"seed": "1", "duration": "120"})
     python = sys.executable
     floor = wall([python, "-c", "pass"], 5)
-    replay = wall([python, "-m", "tiltlog.cli", "replay", str(path)], 5)
+    replay = wall([python, "-m", "tiltlog", "replay", str(path)], 5)
     print("\n(c) whole process, best of 5, a 2-minute 100 Hz recording:")
-    print(f"    python -m tiltlog.cli replay FILE   {replay:6.3f} s")
+    print(f"    python -m tiltlog replay FILE   {replay:6.3f} s")
     print(f"    python -c pass (the floor)          {floor:6.3f} s   ratio {replay / floor:.0f}x")
     print(f"    target < 1 s: {'met' if replay < 1.0 else 'MISSED'}")
 

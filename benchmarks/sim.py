@@ -57,8 +57,7 @@ def firmware_alone(rate: int, seconds: float) -> tuple[float, float]:
     fw.start()
     fw._command(bp.CMD_START, 0, b"", clock.ticks_us())
     end = clock.now_ns() + round(seconds * 1e9)
-    step, ticks_us, ticks_diff, sleep_us = fw.step, clock.ticks_us, clock.ticks_diff, \
-        clock.sleep_us
+    step, ticks_us, ticks_diff, sleep_us = fw.step, clock.ticks_us, clock.ticks_diff, clock.sleep_us
     wall, cpu = time.perf_counter(), time.process_time()
     while clock.now_ns() < end:
         wait = ticks_diff(step(), ticks_us())
@@ -81,15 +80,19 @@ def device(rate: int, seconds: float) -> tuple[float, float]:
 
 def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
-    print(f"simulated seconds per wall second (CPU second), best of {REPEATS}, "
-          f"{seconds:g} s of virtual time per run")
+    print(
+        f"simulated seconds per wall second (CPU second), best of {REPEATS}, "
+        f"{seconds:g} s of virtual time per run"
+    )
     print(f"{'rate':>6}  {'firmware loop alone':>22}  {'device (sim://)':>22}  {'µs/sample':>9}")
     for rate in (100, 1000):
         alone = min(firmware_alone(rate, seconds) for _ in range(REPEATS))
         full = min(device(rate, seconds) for _ in range(REPEATS))
         per_sample = full[0] / (seconds * rate) * 1e6
-        print(f"{rate:>4} Hz  {seconds / alone[0]:>10.0f}x ({seconds / alone[1]:>7.0f}x)  "
-              f"{seconds / full[0]:>10.0f}x ({seconds / full[1]:>7.0f}x)  {per_sample:>9.2f}")
+        print(
+            f"{rate:>4} Hz  {seconds / alone[0]:>10.0f}x ({seconds / alone[1]:>7.0f}x)  "
+            f"{seconds / full[0]:>10.0f}x ({seconds / full[1]:>7.0f}x)  {per_sample:>9.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -271,7 +271,7 @@ class FrameReader:
 
     feed() takes whatever bytes arrived and returns the complete valid frames as
     (type, seq, payload bytes); garbage and corrupt frames are skipped by resyncing on the
-    next sync byte. The host has a fuller decoder (tiltlog.stream) with counters and text.
+    next sync byte. The host has a fuller decoder (tiltlog.wire.decoder) with counters and text.
     """
 
     def __init__(self, size=2 * MAX_FRAME):

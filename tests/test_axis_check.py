@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from tiltlog.axis_check import check_gyro_axis
 from tiltlog.errors import ConfigError
+from tiltlog.metrics.axis import check_gyro_axis
 
 
 def wheel(seconds=20.0, rate_hz=100.0, speed_dps=120.0, turning_axis=1, sign=1, seed=0):

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tiltlog import bulk
 from tiltlog.firmware import binary_protocol as bp
+from tiltlog.wire import columns as bulk
 
 sample_args = st.tuples(
     st.integers(0, 2**32 - 1),

@@ -11,15 +11,22 @@ import pytest
 
 from tests.streams_for_recording import board_stream
 from tests.test_recording_writer import record_bytes
-from tiltlog.session import Session
+from tiltlog.recording.session import Session
 
-TILTLOG = [sys.executable, "-m", "tiltlog.cli"]
+TILTLOG = [sys.executable, "-m", "tiltlog"]
 
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     env = dict(os.environ, COLUMNS="120")
-    return subprocess.run([*TILTLOG, *args], capture_output=True, text=True, timeout=120,
-                          cwd=cwd, env=env, check=False)
+    return subprocess.run(
+        [*TILTLOG, *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+        env=env,
+        check=False,
+    )
 
 
 def assert_one_sentence_error(done: subprocess.CompletedProcess, *fragments: str) -> None:
@@ -43,8 +50,17 @@ def recording(tmp_path_factory) -> Path:
 def test_help_lists_every_command():
     done = run("--help")
     assert done.returncode == 0
-    for command in ("record", "ports", "simulate", "info", "replay", "tune", "export",
-                    "demo", "firmware"):
+    for command in (
+        "record",
+        "ports",
+        "simulate",
+        "info",
+        "replay",
+        "tune",
+        "export",
+        "demo",
+        "firmware",
+    ):
         assert command in done.stdout
 
 
@@ -81,21 +97,22 @@ def test_bad_input_is_one_sentence(recording, tmp_path):
     truncated.write_bytes(recording.read_bytes()[:5])
     assert_one_sentence_error(run("info", str(truncated)), "not an MCAP file")
     assert_one_sentence_error(run("replay", str(recording), "--q", "-0.1"), "positive")
-    assert_one_sentence_error(run("replay", str(recording), "--q", "1e-4:1e-2:x"),
-                              "not a number")
+    assert_one_sentence_error(run("replay", str(recording), "--q", "1e-4:1e-2:x"), "not a number")
     assert_one_sentence_error(run("replay", str(recording), "--filter", "ekf"), "Unknown filter")
-    assert_one_sentence_error(run("replay", str(recording), "--metrics", "speed"),
-                              "Unknown metric")
+    assert_one_sentence_error(run("replay", str(recording), "--metrics", "speed"), "Unknown metric")
     hardware = tmp_path / "hardware.mcap"  # no truth, no markers
     record_bytes(hardware, board_stream(300)[0], session=Session(experiment="angles"))
-    assert_one_sentence_error(run("tune", str(hardware), "--objective", "reference"),
-                              "reference angles")
-    assert_one_sentence_error(run("tune", str(hardware), "--objective", "truth"),
-                              "ground truth")
-    assert_one_sentence_error(run("export", str(recording), "--csv",
-                                  str(tmp_path / "no" / "x.csv")), "does not exist")
-    assert_one_sentence_error(run("record", "--port", str(tmp_path / "ttyACM9"),
-                                  "-o", str(tmp_path / "r.mcap")), "does not exist")
+    assert_one_sentence_error(
+        run("tune", str(hardware), "--objective", "reference"), "reference angles"
+    )
+    assert_one_sentence_error(run("tune", str(hardware), "--objective", "truth"), "ground truth")
+    assert_one_sentence_error(
+        run("export", str(recording), "--csv", str(tmp_path / "no" / "x.csv")), "does not exist"
+    )
+    assert_one_sentence_error(
+        run("record", "--port", str(tmp_path / "ttyACM9"), "-o", str(tmp_path / "r.mcap")),
+        "does not exist",
+    )
     assert not (tmp_path / "r.mcap").exists()  # nothing recorded: no empty file left
 
 

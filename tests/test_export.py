@@ -16,14 +16,14 @@ import pytest
 
 from tests.streams_for_recording import board_stream
 from tests.test_recording_writer import HOST_T0, record_bytes
-from tiltlog import layout
-from tiltlog.csv_out import OutputError, write_series_csv
-from tiltlog.export import ExportError, ExportOptions, build_table, export_csv
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.reader import RecordingError, open_recording
-from tiltlog.recording_writer import RecordingWriter
-from tiltlog.session import Session
-from tiltlog.stream import StreamDecoder
+from tiltlog.outputs.csv_writer import OutputError, write_series_csv
+from tiltlog.outputs.export import ExportError, ExportOptions, build_table, export_csv
+from tiltlog.recording import layout
+from tiltlog.recording.reader import RecordingError, open_recording
+from tiltlog.recording.session import Session
+from tiltlog.recording.writer import RecordingWriter
+from tiltlog.wire.decoder import StreamDecoder
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK_R = ROOT / "tests" / "r" / "check_csv.R"
@@ -323,7 +323,7 @@ def test_bad_inputs_and_outputs_get_one_sentence(recording, tmp_path):
     not_mcap.write_text("time,angle\n0,1\n")
     with pytest.raises(RecordingError, match="is not an MCAP file"):
         export_csv(not_mcap, tmp_path / "a.csv")
-    from tiltlog.mcap_writer import McapWriter
+    from tiltlog.recording.mcap_writer import McapWriter
 
     foreign = tmp_path / "foreign.mcap"
     with foreign.open("wb") as f, McapWriter(f) as w:

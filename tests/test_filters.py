@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from tiltlog import filters
 from tiltlog.errors import ConfigError, TiltlogError
-from tiltlog.filters import (
+from tiltlog.estimation import baselines as filters
+from tiltlog.estimation.baselines import (
     ComplementaryConfig,
     accelerometer_angle,
     complementary_filter,

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tiltlog.errors import ConfigError, TiltlogError
-from tiltlog.filters import complementary_filter
+from tiltlog.estimation.baselines import complementary_filter
 from tiltlog.firmware import kalman as firmware_kalman
 from tiltlog.kalman import (
     KalmanConfig,
@@ -250,7 +250,7 @@ def test_without_numba_auto_falls_back_to_numpy_with_the_same_answer():
         "import sys; sys.modules['numba'] = None\n"  # makes `import numba` raise ImportError
         "import numpy as np\n"
         "from tiltlog.kalman import kalman_filter, numba_available\n"
-        "from tiltlog.filters import complementary_filter\n"
+        "from tiltlog.estimation.baselines import complementary_filter\n"
         "rng = np.random.default_rng(0)\n"
         "acc, rate = rng.normal(0, 1, 300), rng.normal(0, 1, 300)\n"
         "run = kalman_filter(acc, rate, 0.01)\n"
@@ -316,8 +316,19 @@ def test_the_python_loop_equals_the_compiled_one_bit_for_bit(precision, unwrap, 
     rate = rng.normal(0, 50, n)
     dt = 0.01 + rng.uniform(0, 1e-4, n)
     configs = (KalmanConfig(), KalmanConfig(q_angle=0.01, r_measure=0.1))
-    runs = [kalman_filter(acc, rate, dt, configs, precision=precision, unwrap_output=unwrap,
-                          keep_history=history, backend=b) for b in ("numba", "python")]
+    runs = [
+        kalman_filter(
+            acc,
+            rate,
+            dt,
+            configs,
+            precision=precision,
+            unwrap_output=unwrap,
+            keep_history=history,
+            backend=b,
+        )
+        for b in ("numba", "python")
+    ]
     assert runs[1].backend == "python"
     for field in ("angle", "bias", "gain", "final_bias", "final_p00"):
         a, b = getattr(runs[0], field), getattr(runs[1], field)

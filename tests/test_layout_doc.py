@@ -1,9 +1,10 @@
-"""docs/recording.md's tables are generated from tiltlog.layout and the schemas: no drift."""
+"""docs/recording.md's tables are generated from tiltlog.recording.layout and the schemas:
+no drift."""
 
 from pathlib import Path
 
-from tiltlog import layout
-from tiltlog.layout_doc import fields_table, missing_sections, render, topics_table
+from tiltlog.recording import layout
+from tiltlog.recording.layout_doc import fields_table, missing_sections, render, topics_table
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "recording.md"
 
@@ -11,7 +12,8 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "recording.md"
 def test_recording_doc_matches_the_code():
     doc = DOC.read_text()
     assert missing_sections(doc) == []
-    assert render(doc) == doc, "docs/recording.md is stale: run python -m tiltlog.layout_doc"
+    stale = "docs/recording.md is stale: run python -m tiltlog.recording.layout_doc"
+    assert render(doc) == doc, stale
     assert topics_table() in doc
     assert fields_table("tiltlog.ImuSample") in doc
     assert "`/imu/frames` | `tiltlog.FrameBatch`" in doc

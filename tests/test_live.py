@@ -9,24 +9,39 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from tests.test_record import assert_judged_complete, served
-from tiltlog import layout
-from tiltlog.live import KeyReader, render_status
 from tiltlog.record import LiveState, RecordOptions, record_session
+from tiltlog.recording import layout
+from tiltlog.recording.live import KeyReader, render_status
 
 
 def test_render_status_shows_what_the_loop_knows():
-    state = LiveState(path=Path("static_1.mcap"), port="/dev/ttyACM0", elapsed_s=12.34,
-                      device_s=12.0, samples=12001, rate_hz=1000.2, frames_ok=12050,
-                      frames_lost=3, crc_errors=2, resets=1, bytes_discarded=95,
-                      angle_acc=30.1234, angle_board=-0.5, file_size=3 * 1024 * 1024,
-                      markers=2, last_text="free memory: 1000 bytes", typed="4")
+    state = LiveState(
+        path=Path("static_1.mcap"),
+        port="/dev/ttyACM0",
+        elapsed_s=12.34,
+        device_s=12.0,
+        samples=12001,
+        rate_hz=1000.2,
+        frames_ok=12050,
+        frames_lost=3,
+        crc_errors=2,
+        resets=1,
+        bytes_discarded=95,
+        angle_acc=30.1234,
+        angle_board=-0.5,
+        file_size=3 * 1024 * 1024,
+        markers=2,
+        last_text="free memory: 1000 bytes",
+        typed="4",
+    )
     lines = render_status(state).splitlines()
     assert lines[0] == "file      static_1.mcap  (3.0 MB)"
     assert lines[1] == "port      /dev/ttyACM0"
     assert lines[2] == "elapsed      12.3 s   device time    12.0 s"
     assert lines[3] == "samples       12001   rate  1000.2 Hz"
-    assert lines[4] == ("frames    ok 12050   lost 3 (0.02 %)   CRC errors 2   resets 1   "
-                        "discarded 95 B")
+    assert lines[4] == (
+        "frames    ok 12050   lost 3 (0.02 %)   CRC errors 2   resets 1   discarded 95 B"
+    )
     assert lines[5] == "angle     acc  +30.123°   board Kalman   -0.500°"
     assert lines[6].startswith("markers   2   [m] mark") and lines[6].endswith("typing: 4°")
     assert lines[7] == "board     free memory: 1000 bytes"
@@ -85,15 +100,21 @@ def test_markers_reach_the_recording_with_their_reference_angle(tmp_path):
     path = tmp_path / "markers.mcap"
     keys = ScriptedKeys(["m", "4", "5", "\r", "", "-7.5\n"])
     with served("sim://static?rate=500&speed=max") as (bridge, _tee):
-        result = record_session(RecordOptions(port=bridge.path, output=path, duration_s=2.0),
-                                keys=keys)
+        result = record_session(
+            RecordOptions(port=bridge.path, output=path, duration_s=2.0), keys=keys
+        )
     assert keys.entered and keys.exited
     counts = assert_judged_complete(path, result.samples)  # /markers validate too
     assert counts[layout.MARKERS.topic] == 3
     with path.open("rb") as f:
-        marks = [json.loads(m.data)
-                 for _, _, m in make_reader(f).iter_messages(topics=[layout.MARKERS.topic])]
+        marks = [
+            json.loads(m.data)
+            for _, _, m in make_reader(f).iter_messages(topics=[layout.MARKERS.topic])
+        ]
     assert [(m["label"], m["reference_angle_deg"]) for m in marks] == [
-        ("mark", None), ("reference 45°", 45.0), ("reference -7.5°", -7.5)]
+        ("mark", None),
+        ("reference 45°", 45.0),
+        ("reference -7.5°", -7.5),
+    ]
     times = [m["device_time_s"] for m in marks]
     assert times == sorted(times) and 0 <= times[0] <= times[-1] <= 2.0

@@ -10,15 +10,16 @@ import time
 import uuid
 from pathlib import Path
 
-from tiltlog.reader import open_recording
+from tiltlog.recording.reader import open_recording
 
 TMUX = shutil.which("tmux")
 
 
 def _tmux(socket: str, *args: str) -> str:
     assert TMUX, "tmux is missing: run scripts/test.sh, which installs it"
-    done = subprocess.run([TMUX, "-L", socket, *args], capture_output=True, text=True,
-                          timeout=20, check=False)
+    done = subprocess.run(
+        [TMUX, "-L", socket, *args], capture_output=True, text=True, timeout=20, check=False
+    )
     return done.stdout
 
 
@@ -37,7 +38,7 @@ def test_live_panel_markers_and_ctrl_c_in_a_real_terminal(tmp_path: Path):
     socket = f"tiltlog-test-{uuid.uuid4().hex[:8]}"
     out = tmp_path / "live.mcap"
     command = (
-        f"{shlex.quote(sys.executable)} -m tiltlog.cli record "
+        f"{shlex.quote(sys.executable)} -m tiltlog record "
         f"--port 'sim://static?speed=realtime&duration=600' -o {shlex.quote(str(out))} "
         "--experiment angles --live; echo EXIT=$?; sleep 60"
     )

@@ -1,4 +1,4 @@
-"""tiltlog.mcap_writer, judged by real readers: the mcap Python library and @mcap/core."""
+"""tiltlog.recording.mcap_writer, judged by real readers: the mcap Python library and @mcap/core."""
 
 import io
 import json
@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from tests.realclients import check_mcap
-from tiltlog.mcap_writer import McapWriter
+from tiltlog.recording.mcap_writer import McapWriter
 
 SCHEMA = json.dumps(
     {"type": "object", "properties": {"i": {"type": "integer"}}, "required": ["i"]}

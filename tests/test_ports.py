@@ -9,8 +9,8 @@ from types import SimpleNamespace
 import pytest
 import serial
 
-from tiltlog import ports
-from tiltlog.ports import PortError, describe_ports, resolve_port
+from tiltlog.recording import ports
+from tiltlog.recording.ports import PortError, describe_ports, resolve_port
 
 
 def port(device, vid=None, pid=None, description="n/a"):
@@ -69,15 +69,23 @@ def test_auto_with_several_boards_asks_to_choose(attached):
 @pytest.mark.parametrize(
     ("err", "fragment"),
     [
-        (serial.SerialException(errno.ENOENT, "could not open port: No such file"),
-         "does not exist; plug the board in"),
-        (serial.SerialException(errno.EACCES, "could not open port: Permission denied"),
-         "Permission denied opening /dev/ttyACM0; add yourself to the dialout group"),
-        (serial.SerialException("Could not exclusively lock port /dev/ttyACM0: [Errno 11]"),
-         "/dev/ttyACM0 is busy: another program"),
+        (
+            serial.SerialException(errno.ENOENT, "could not open port: No such file"),
+            "does not exist; plug the board in",
+        ),
+        (
+            serial.SerialException(errno.EACCES, "could not open port: Permission denied"),
+            "Permission denied opening /dev/ttyACM0; add yourself to the dialout group",
+        ),
+        (
+            serial.SerialException("Could not exclusively lock port /dev/ttyACM0: [Errno 11]"),
+            "/dev/ttyACM0 is busy: another program",
+        ),
         (serial.SerialException(errno.EBUSY, "Device or resource busy"), "is busy"),
-        (serial.SerialException(errno.EIO, "I/O error."),
-         "could not be opened: [Errno 5] I/O error."),
+        (
+            serial.SerialException(errno.EIO, "I/O error."),
+            "could not be opened: [Errno 5] I/O error.",
+        ),
     ],
 )
 def test_open_failures_become_one_sentence(err, fragment):

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from tests.realclients import check_mcap
-from tiltlog import layout
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.reader import open_recording
 from tiltlog.record import RecordOptions, record_session
+from tiltlog.recording import layout
+from tiltlog.recording.reader import open_recording
 from tiltlog.sim.device import SimulatedDevice
 from tiltlog.sim.pty_bridge import PtyBridge
 from tiltlog.sim.url import parse_sim_url
-from tiltlog.stream import StreamDecoder
+from tiltlog.wire.decoder import StreamDecoder
 
 
 class TeeDevice:
@@ -145,8 +145,15 @@ def test_ten_minutes_at_1khz_through_a_pty_lose_no_frame(tmp_path):
     assert np.array_equal(got, sent[:600_000])  # every frame of the ten minutes, as sent
     summary = open_recording(path).link_summary
     assert summary["samples"] == "600000"
-    for key in ("frames_lost", "sequence_gaps", "crc_errors", "frames_truncated",
-                "frames_malformed", "bytes_discarded", "resets"):
+    for key in (
+        "frames_lost",
+        "sequence_gaps",
+        "crc_errors",
+        "frames_truncated",
+        "frames_malformed",
+        "bytes_discarded",
+        "resets",
+    ):
         assert summary[key] == "0", (key, summary)
     assert float(summary["duration_s"]) <= 600.0
     counts = assert_judged_complete(path, 600_000)

@@ -23,14 +23,14 @@ from tests.test_record import (
     recorded_frames,
     wait_for,
 )
-from tiltlog import layout
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.reader import open_recording
 from tiltlog.record import Disconnected, RecordOptions, record_session
+from tiltlog.recording import layout
+from tiltlog.recording.reader import open_recording
 from tiltlog.sim.device import SimulatedDevice
 from tiltlog.sim.pty_bridge import PtyBridge
 from tiltlog.sim.url import parse_sim_url
-from tiltlog.stream import StreamDecoder
+from tiltlog.wire.decoder import StreamDecoder
 
 
 def _input_queued(fd: int) -> int:
@@ -70,8 +70,9 @@ def record_until_unplugged(url: str, path):
     return tee, str(err.value)
 
 
-def missing_slots(times_ns: np.ndarray, boot_starts_ns: list[tuple[int, int]],
-                  period_ns: int) -> int:
+def missing_slots(
+    times_ns: np.ndarray, boot_starts_ns: list[tuple[int, int]], period_ns: int
+) -> int:
     """Sample slots with nothing in them, on the board's clock; the gap of each reset (the
     largest diff between the last sample of a boot and the first of the next) is not counted."""
     d = np.diff(times_ns)
@@ -83,8 +84,10 @@ def missing_slots(times_ns: np.ndarray, boot_starts_ns: list[tuple[int, int]],
     return int(slots.sum())
 
 
-ALL_AT_ONCE = ("bitflip:4,drop:4,garbage:4,text:3,traceback:1,stall:2/0.3,reset:4.5,eio:1,"
-               "eio_burst:0.005,unplug:8")
+ALL_AT_ONCE = (
+    "bitflip:4,drop:4,garbage:4,text:3,traceback:1,stall:2/0.3,reset:4.5,eio:1,"
+    "eio_burst:0.005,unplug:8"
+)
 
 
 @pytest.mark.parametrize(
@@ -155,8 +158,10 @@ def test_faults_cost_exactly_what_they_destroy(tmp_path, faults, injected):
     eio = sum(fw.i2c_errors for fw in tee._firmwares.values())
     assert eio == fc.eio
     t = samples.device_time_ns
-    boots = [(int(t[samples.boot == b - 1][-1]), int(t[samples.boot == b][0]))
-             for b in range(1, int(samples.boot.max()) + 1)]
+    boots = [
+        (int(t[samples.boot == b - 1][-1]), int(t[samples.boot == b][0]))
+        for b in range(1, int(samples.boot.max()) + 1)
+    ]
     assert len(boots) == fc.resets
     period = 1_000_000_000 // rate
     assert missing_slots(truth.device_time_ns, boots, period) == fc.eio + fc.stall_samples

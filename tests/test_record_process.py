@@ -17,15 +17,18 @@ import serial
 from tests.test_cli import assert_one_sentence_error
 from tests.test_record import assert_judged_complete, recorded_frames, served, wait_for
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.reader import open_recording
+from tiltlog.recording.reader import open_recording
 
-TILTLOG = [sys.executable, "-m", "tiltlog.cli"]
+TILTLOG = [sys.executable, "-m", "tiltlog"]
 
 
 def start(port: str, output, *args: str, **popen) -> subprocess.Popen:
     return subprocess.Popen(
         [*TILTLOG, "record", "--port", port, "-o", str(output), "--no-live", *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **popen,
     )
 
 
@@ -35,8 +38,9 @@ def run(port: str, output, *args: str, **popen) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
-@pytest.mark.parametrize(("sig", "reason"), [(signal.SIGINT, "Ctrl-C"),
-                                              (signal.SIGTERM, "SIGTERM")])
+@pytest.mark.parametrize(
+    ("sig", "reason"), [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")]
+)
 def test_a_signal_ends_with_a_complete_file_holding_every_sample_received(tmp_path, sig, reason):
     path = tmp_path / "signal.mcap"
     with served("sim://static?rate=1000&speed=max&seed=2") as (bridge, tee):
@@ -88,6 +92,7 @@ def test_kill_9_loses_at_most_about_the_last_second(tmp_path):
 
 # ---- ports it must refuse ----
 
+
 def test_a_missing_port_is_one_sentence_and_leaves_no_file(tmp_path):
     done = run(str(tmp_path / "ttyACM7"), tmp_path / "r.mcap")
     assert_one_sentence_error(done, "does not exist", "tiltlog ports")
@@ -104,9 +109,23 @@ def test_permission_denied_without_access_to_the_device_node(tmp_path):
     with served("sim://static?speed=max") as (bridge, _tee):
         os.chmod(bridge.path, 0o000)
         proc = subprocess.run(
-            [setpriv, "--bounding-set=-dac_override,-dac_read_search", "--", *TILTLOG,
-             "record", "--port", bridge.path, "-o", str(tmp_path / "r.mcap"), "--no-live"],
-            capture_output=True, text=True, timeout=60, check=False)
+            [
+                setpriv,
+                "--bounding-set=-dac_override,-dac_read_search",
+                "--",
+                *TILTLOG,
+                "record",
+                "--port",
+                bridge.path,
+                "-o",
+                str(tmp_path / "r.mcap"),
+                "--no-live",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
     assert_one_sentence_error(proc, "Permission denied", "dialout")
     assert not (tmp_path / "r.mcap").exists()
 
@@ -157,8 +176,10 @@ class FakeBoard:
         os.close(self.slave)
 
 
-REPL = (b"MicroPython v1.24.1 on 2024-11-29; Raspberry Pi Pico with RP2040\r\n"
-        b'Type "help()" for more information.\r\n>>> ')
+REPL = (
+    b"MicroPython v1.24.1 on 2024-11-29; Raspberry Pi Pico with RP2040\r\n"
+    b'Type "help()" for more information.\r\n>>> '
+)
 
 
 def test_a_board_at_the_repl_is_not_a_tiltlog_board(tmp_path):
@@ -184,8 +205,12 @@ def test_a_full_disk_stops_with_one_sentence_and_keeps_what_fit(tmp_path):
     by a realtime 1 kHz board in a few seconds."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)],
-                             capture_output=True, text=True, check=False)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert mounted.returncode == 0, f"cannot mount a tmpfs here: {mounted.stderr}"
     try:
         path = disk / "r.mcap"

@@ -8,12 +8,12 @@ import pytest
 
 from tests.realclients import check_mcap
 from tests.streams_for_recording import HELLO, board_stream
-from tiltlog import layout
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.reader import RecordingError, open_recording
-from tiltlog.recording_writer import RecordingWriter
-from tiltlog.session import Session
-from tiltlog.stream import StreamDecoder
+from tiltlog.recording import layout
+from tiltlog.recording.reader import RecordingError, open_recording
+from tiltlog.recording.session import Session
+from tiltlog.recording.writer import RecordingWriter
+from tiltlog.wire.decoder import StreamDecoder
 
 HOST_T0 = 1_765_000_000_000_000_000
 
@@ -132,7 +132,7 @@ def test_foreign_and_broken_files_get_one_sentence(tmp_path):
         open_recording(not_mcap)
     with pytest.raises(RecordingError, match="does not exist"):
         open_recording(tmp_path / "missing.mcap")
-    from tiltlog.mcap_writer import McapWriter
+    from tiltlog.recording.mcap_writer import McapWriter
 
     foreign = tmp_path / "foreign.mcap"
     with foreign.open("wb") as f, McapWriter(f) as w:

@@ -13,16 +13,16 @@ from tests.realclients import check_mcap
 from tests.streams_for_recording import HELLO, board_stream
 from tests.test_export import _check_in_r
 from tests.test_recording_writer import record_bytes
-from tiltlog import layout
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.estimation.sweep import kalman_grid
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware.kalman import Kalman
-from tiltlog.reader import open_recording
+from tiltlog.outputs.replay_run import ReplayRequest, run_replay
+from tiltlog.outputs.report import format_results, results_json
+from tiltlog.recording import layout
+from tiltlog.recording.reader import open_recording
+from tiltlog.recording.session import Session
 from tiltlog.replay import ReplayOptions, prepare, replay_recording
-from tiltlog.replay_report import format_results, results_json
-from tiltlog.replay_run import ReplayRequest, run_replay
-from tiltlog.session import Session
-from tiltlog.sweep import kalman_grid
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.stream import (
+from tiltlog.wire.decoder import (
     DEFAULT_MAX_LINE,
     Ack,
     Error,
@@ -128,8 +128,19 @@ def frame_record_matches(frame: bytes, rec) -> bool:
         return ftype == bp.HELLO and dict(rec.info) == bp.unpack_hello(payload)
     if isinstance(rec, Status):
         values = struct.unpack_from(bp.STATUS_FMT, payload)
-        return ftype == bp.STATUS and (rec.t_us, rec.uptime_ms, rec.samples, rec.overruns,
-                                       rec.i2c_errors, rec.dropped, rec.loop_max_us) == values
+        return (
+            ftype == bp.STATUS
+            and (
+                rec.t_us,
+                rec.uptime_ms,
+                rec.samples,
+                rec.overruns,
+                rec.i2c_errors,
+                rec.dropped,
+                rec.loop_max_us,
+            )
+            == values
+        )
     if isinstance(rec, Ack):
         return ftype == bp.ACK and (rec.cmd_type, rec.cmd_seq) == struct.unpack_from(
             bp.ACK_FMT, payload)  # fmt: skip
@@ -242,7 +253,9 @@ def streams(draw):
         elif corruption == "drop":  # not the first A5: after a cut "A5" that would rebuild it
             del data[max(1, at)]
         elif corruption == "insert":  # inside the frame: before its sync it would be garbage
-            data.insert(max(1, at), draw(st.integers(0, 255)))
+            # (and an A5 put right after the first A5 is just that: garbage before an intact frame)
+            at = max(1, at)
+            data.insert(at, draw(st.integers(0, 255).filter(lambda v: at > 1 or v != bp.SYNC0)))
         else:
             del data[max(1, at) :]
         parts.append(bytes(data))
@@ -250,8 +263,12 @@ def streams(draw):
         if counted:
             sent += 1
             lost_since_intact += 1
-    counts = {"sent": sent, "intact": intact, "lost_between": lost_between,
-              "unseen": sent - intact - lost_between}  # before the first / after the last
+    counts = {
+        "sent": sent,
+        "intact": intact,
+        "lost_between": lost_between,
+        "unseen": sent - intact - lost_between,
+    }  # before the first / after the last
     return b"".join(parts), expected, counts
 
 
@@ -292,8 +309,12 @@ def test_uncorrupted_frames_and_text_come_out_exactly(stream, cuts):
         st.one_of(
             st.binary(max_size=40),
             st.sampled_from([b"\xa5", b"\xa5\x5a", b"\xa5\x5a\xff", b"\n", b"\r\n", b">>> "]),
-            st.builds(lambda e, t, r: bytes(e.sample(t, r, 1.0)), st.just(bp.Encoder()),
-                      st.integers(0, 2**30 - 1), st.binary(min_size=14, max_size=14)),
+            st.builds(
+                lambda e, t, r: bytes(e.sample(t, r, 1.0)),
+                st.just(bp.Encoder()),
+                st.integers(0, 2**30 - 1),
+                st.binary(min_size=14, max_size=14),
+            ),
             st.builds(lambda e, m: bytes(e.log(2, m)), st.just(bp.Encoder()), st.text(max_size=9)),
         ),
         max_size=30,
@@ -334,7 +355,7 @@ def test_text_lines_and_partial_line_flushing():
     enc = bp.Encoder()
     frame = bytes(enc.sample(1, bytes(14), 0.0))
     dec = StreamDecoder(line_timeout_ns=1_000)
-    b1 = dec.feed(b"MicroPython v1.23\r\nType \"help()\"", now_ns=0)
+    b1 = dec.feed(b'MicroPython v1.23\r\nType "help()"', now_ns=0)
     assert [r.text for _, r in b1.events] == ["MicroPython v1.23"]
     b2 = dec.feed(b" for more", now_ns=500)  # not yet a long gap
     assert b2.events == ()

@@ -3,7 +3,7 @@
 import pytest
 
 from tiltlog.errors import ConfigError
-from tiltlog.sweep import config_label, kalman_grid, parse_values
+from tiltlog.estimation.sweep import config_label, kalman_grid, parse_values
 
 
 def test_forms():

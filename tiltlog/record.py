@@ -4,7 +4,8 @@ The session: open the port, ask the board who it is (CMD_GET_INFO → HELLO), op
 the rate, start streaming, then read → decode → write until the duration (device time),
 Ctrl-C, SIGTERM or a pulled cable; always stop the board and finish the file. Every second the
 chunk is closed and fsync'd and a /link message written. The display and the keyboard are
-optional collaborators (tiltlog.live), so the same loop runs under tests without a terminal.
+optional collaborators (tiltlog.recording.live), so the same loop runs under tests without a
+terminal.
 """
 
 from __future__ import annotations
@@ -18,14 +19,14 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
-from tiltlog import layout
-from tiltlog.commands import CommandEncoder
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.ports import open_port
-from tiltlog.recording_writer import LOG_INFO, LOG_WARNING, RecordingWriter
-from tiltlog.session import Session, check_output_path, default_output_path, utc_now_iso
-from tiltlog.stream import Ack, Error, Reset, StreamDecoder, TextLine
+from tiltlog.recording import layout
+from tiltlog.recording.ports import open_port
+from tiltlog.recording.session import Session, check_output_path, default_output_path, utc_now_iso
+from tiltlog.recording.writer import LOG_INFO, LOG_WARNING, RecordingWriter
+from tiltlog.wire.commands import CommandEncoder
+from tiltlog.wire.decoder import Ack, Error, Reset, StreamDecoder, TextLine
 
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
@@ -251,11 +252,11 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
         # without --duration, the recording is that scenario.
         options = dataclasses.replace(options, duration_s=float(scenario_end))
     if display is None and options.live:
-        from tiltlog.live import LiveDisplay
+        from tiltlog.recording.live import LiveDisplay
 
         display = LiveDisplay()
     if keys is None and options.live:
-        from tiltlog.live import KeyReader
+        from tiltlog.recording.live import KeyReader
 
         keys = KeyReader()
     try:

@@ -17,11 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog import units
-from tiltlog.angles import unwrap_deg
-from tiltlog.device import AXES, DeviceInfo
 from tiltlog.errors import ConfigError, TiltlogError
-from tiltlog.filters import ComplementaryConfig, complementary_filter, gyro_integrated_angle
+from tiltlog.estimation.angles import unwrap_deg
+from tiltlog.estimation.baselines import (
+    ComplementaryConfig,
+    complementary_filter,
+    gyro_integrated_angle,
+)
+from tiltlog.estimation.sweep import config_label
 from tiltlog.kalman import (
     KalmanConfig,
     board_acc_angle,
@@ -31,11 +34,12 @@ from tiltlog.kalman import (
 )
 from tiltlog.metrics.holds import Hold
 from tiltlog.metrics.noise import kalman_convergence
+from tiltlog.metrics.references import recording_holds
 from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
-from tiltlog.reader import Recording, truth_columns
-from tiltlog.references import recording_holds
-from tiltlog.session import Session
-from tiltlog.sweep import config_label
+from tiltlog.recording.reader import Recording, truth_columns
+from tiltlog.recording.session import Session
+from tiltlog.wire import units
+from tiltlog.wire.device_info import AXES, DeviceInfo
 
 FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (imufusion)
 BASELINES = ("acc", "gyro", "board")  # always computed: the study's three signals + the board
@@ -353,9 +357,9 @@ def saturation_warnings(inputs: ReplayInputs) -> list[str]:
 
 
 def _ahrs_tilt(inputs: ReplayInputs, unwrap: bool) -> np.ndarray:
-    """The tilt angle from a full-orientation AHRS (tiltlog.filters.orientation, imufusion):
-    roll for a tilt about x, pitch about y — the study's named future work."""
-    from tiltlog.filters import orientation
+    """The tilt angle from a full-orientation AHRS (tiltlog.estimation.baselines.orientation,
+    imufusion): roll for a tilt about x, pitch about y — the study's named future work."""
+    from tiltlog.estimation.baselines import orientation
 
     device = inputs.device
     if device.gyro_axis not in (0, 1):

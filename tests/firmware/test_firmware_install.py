@@ -1,4 +1,4 @@
-"""tiltlog.firmware_install: the mpremote invocation, its errors, and releasing a busy board."""
+"""tiltlog.cli.firmware_install: the mpremote invocation, its errors, and releasing a busy board."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import tty
 import fakes
 import pytest
 
-from tiltlog import firmware_install as fi
+from tiltlog.cli import firmware_install as fi
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import firmware_dir, main

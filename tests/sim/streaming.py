@@ -1,5 +1,5 @@
 """Helpers for the simulated-device tests: open sim:// through pyserial, send commands, and
-decode what comes back with the host's own decoder (tiltlog.stream)."""
+decode what comes back with the host's own decoder (tiltlog.wire.decoder)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import numpy as np
 import serial
 
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.ports import register_url_handlers
-from tiltlog.stream import Hello, Reset, StreamDecoder, Truth
+from tiltlog.recording.ports import register_url_handlers
+from tiltlog.wire.decoder import Hello, Reset, StreamDecoder, Truth
 
 
 def open_sim(url: str, *, timeout: float | None = 0) -> serial.SerialBase:

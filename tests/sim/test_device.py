@@ -12,7 +12,7 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.sim import static_acc_angle_std_deg
 from tiltlog.sim.device import SimulatedDevice, pack_truth_frames
 from tiltlog.sim.url import parse_sim_url
-from tiltlog.stream import Ack, Hello, Status
+from tiltlog.wire.decoder import Ack, Hello, Status
 
 from .streaming import Capture, acc_angle_deg, capture, open_sim
 

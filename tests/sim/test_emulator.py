@@ -79,9 +79,7 @@ def test_device_reset_returns_to_power_on_state():
     assert hw.chip.asleep
 
 
-@pytest.mark.parametrize(
-    ("afs_sel", "lsb_per_g"), [(0, 16384), (1, 8192), (2, 4096), (3, 2048)]
-)
+@pytest.mark.parametrize(("afs_sel", "lsb_per_g"), [(0, 16384), (1, 8192), (2, 4096), (3, 2048)])
 def test_accel_range_sets_the_scale(afs_sel, lsb_per_g):
     hw = awake_board("static", {"noise": "0"}, accel_fs_sel=afs_sel)
     _, raw = read_samples(hw, 5)
@@ -92,8 +90,9 @@ def test_accel_range_sets_the_scale(afs_sel, lsb_per_g):
 @pytest.mark.parametrize(("fs_sel", "lsb_per_dps"), [(0, 131), (1, 65.5), (2, 32.8), (3, 16.4)])
 def test_gyro_range_sets_the_scale(fs_sel, lsb_per_dps):
     # 20 rpm = 120 °/s, inside every range.
-    hw = awake_board("wheel", {"rpm": "20", "rest": "0", "spinup": "0.1", "noise": "0"},
-                     gyro_fs_sel=fs_sel)
+    hw = awake_board(
+        "wheel", {"rpm": "20", "rest": "0", "spinup": "0.1", "noise": "0"}, gyro_fs_sel=fs_sel
+    )
     _, raw = read_samples(hw, 20, start_s=1.0)
     offset_x = SensorParams().gyro_offset_dps[0]
     assert np.mean(raw[:, 4]) / lsb_per_dps - offset_x == pytest.approx(120.0, abs=1.0)
@@ -166,8 +165,11 @@ def test_gyro_at_rest_shows_the_configured_offset():
 
 def test_wheel_at_constant_speed_shows_centripetal_acceleration_toward_the_axle():
     rpm, radius = 45.0, 0.12
-    hw = awake_board("wheel", {"rpm": str(rpm), "radius": str(radius), "rest": "0",
-                               "spinup": "0.5", "noise": "0.3"}, accel_fs_sel=1)
+    hw = awake_board(
+        "wheel",
+        {"rpm": str(rpm), "radius": str(radius), "rest": "0", "spinup": "0.5", "noise": "0.3"},
+        accel_fs_sel=1,
+    )
     times, raw = read_samples(hw, 2000, period_s=0.005, start_s=1.0)
     accel_g = raw[:, 0:3] / 8192.0
     # Compare with the DLPF-delayed angle (first order: time constant 1/(2π·44 Hz)).
@@ -220,8 +222,7 @@ def test_scheduled_eio_windows_are_injected_and_counted_exactly():
         except OSError as err:
             assert err.args[0] == 5
             failed_at.append(t)
-    expected = [t for t in np.arange(1, 601) * 1e-3
-                if 0.100 <= t < 0.150 or 0.400 <= t < 0.4025]
+    expected = [t for t in np.arange(1, 601) * 1e-3 if 0.100 <= t < 0.150 or 0.400 <= t < 0.4025]
     assert len(failed_at) == len(expected) == hw.i2c.eio_injected
     assert failed_at == pytest.approx(expected, abs=1e-5)
 

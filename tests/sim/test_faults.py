@@ -10,7 +10,7 @@ import serial
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.sim.device import READ_DISCONNECTED, WRITE_DISCONNECTED
 from tiltlog.sim.faults import FaultPlan, FaultSpecError, parse_faults
-from tiltlog.stream import Hello, Log, Reset, Status
+from tiltlog.wire.decoder import Hello, Log, Reset, Status
 
 from .streaming import Capture, capture, open_sim
 

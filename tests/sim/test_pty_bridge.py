@@ -15,8 +15,7 @@ from tiltlog.sim.pty_bridge import PtyBridge
 from .streaming import open_sim
 
 URL = "sim://wheel?rpm=40&rate=500&seed=8&faults=text:2,garbage:2&speed=max"
-COMMANDS = (bytes(bp.Encoder().command(bp.CMD_GET_INFO))
-            + bytes(bp.Encoder().command(bp.CMD_START)))
+COMMANDS = bytes(bp.Encoder().command(bp.CMD_GET_INFO)) + bytes(bp.Encoder().command(bp.CMD_START))
 N = 60_000
 
 

@@ -57,8 +57,9 @@ def test_rate_and_acceleration_are_derivatives_of_the_angle(name):
     gradient = np.gradient(truth.rate_dps, dt)
     scale = np.max(np.abs(truth.accel_dps2))
     assert scale > 0
-    assert np.allclose(gradient[~near_jump][1:-1], truth.accel_dps2[~near_jump][1:-1],
-                       atol=1e-3 * scale)
+    assert np.allclose(
+        gradient[~near_jump][1:-1], truth.accel_dps2[~near_jump][1:-1], atol=1e-3 * scale
+    )
 
 
 def test_motor_wheel_turns_at_the_set_rpm_and_passes_180():
@@ -73,8 +74,9 @@ def test_motor_wheel_turns_at_the_set_rpm_and_passes_180():
 
 
 def test_hand_wheel_decays_after_the_push():
-    s = make_scenario("wheel", {"mode": "hand", "rpm": "40", "rest": "0", "spinup": "0.5",
-                                "decay": "4"})
+    s = make_scenario(
+        "wheel", {"mode": "hand", "rpm": "40", "rest": "0", "spinup": "0.5", "decay": "4"}
+    )
     truth = s.truth(np.array([0.5, 4.5]))
     assert truth.rate_dps[0] == pytest.approx(240.0)
     assert truth.rate_dps[1] == pytest.approx(240.0 * np.exp(-1.0))
@@ -93,8 +95,7 @@ def test_file_scenario_interpolates_a_csv(tmp_path):
 
 @pytest.mark.parametrize(
     ("text", "fragment"),
-    [("0,0\n", "at least two rows"), ("0,1\n0,2\n", "must increase"),
-     ("0,1\nx,2\n", "Line 2")],
+    [("0,0\n", "at least two rows"), ("0,1\n0,2\n", "must increase"), ("0,1\nx,2\n", "Line 2")],
 )
 def test_file_scenario_refuses_bad_files(tmp_path, text, fragment):
     path = tmp_path / "bad.csv"

@@ -13,8 +13,12 @@ from tiltlog.sim.sensor_model import (
     static_acc_angle_std_deg,
 )
 
-QUIET = SensorParams(noise_scale=0.0, accel_offset_g=(0.0, 0.0, 0.0),
-                     misalignment_deg=(0.0, 0.0, 0.0), gyro_bias_walk_dps_per_sqrt_s=0.0)
+QUIET = SensorParams(
+    noise_scale=0.0,
+    accel_offset_g=(0.0, 0.0, 0.0),
+    misalignment_deg=(0.0, 0.0, 0.0),
+    gyro_bias_walk_dps_per_sqrt_s=0.0,
+)
 
 
 def test_block_lowpass_equals_the_sample_by_sample_recursion():
@@ -45,10 +49,12 @@ def test_analytic_std_reproduces_the_study_at_dlpf_3():
 
 def test_analytic_std_scales_with_noise_and_knows_quantisation():
     base = static_acc_angle_std_deg(SensorParams())
-    assert static_acc_angle_std_deg(SensorParams(noise_scale=2.0)) == pytest.approx(2 * base,
-                                                                                     rel=0.01)
-    silent = static_acc_angle_std_deg(SensorParams(noise_scale=0.0),
-                                      config=ChipConfig(dlpf_cfg=3, accel_fs_sel=3))
+    assert static_acc_angle_std_deg(SensorParams(noise_scale=2.0)) == pytest.approx(
+        2 * base, rel=0.01
+    )
+    silent = static_acc_angle_std_deg(
+        SensorParams(noise_scale=0.0), config=ChipConfig(dlpf_cfg=3, accel_fs_sel=3)
+    )
     assert silent == pytest.approx(math.degrees(1 / 2048 / math.sqrt(12)), rel=0.01)
 
 
@@ -62,8 +68,9 @@ def test_generated_accel_noise_matches_the_analytic_std_at_45_degrees():
 
 
 def test_gyro_noise_density_sets_the_gyro_std():
-    model = SensorModel(make_scenario("static").truth,
-                        SensorParams(gyro_bias_walk_dps_per_sqrt_s=0.0), seed=2)
+    model = SensorModel(
+        make_scenario("static").truth, SensorParams(gyro_bias_walk_dps_per_sqrt_s=0.0), seed=2
+    )
     config = ChipConfig(dlpf_cfg=2)
     block = model.generate(0.0, 20_000, config, None)
     a = lowpass_coefficient(config.gyro_bandwidth_hz, 1000)
@@ -72,8 +79,9 @@ def test_gyro_noise_density_sets_the_gyro_std():
 
 
 def test_misalignment_about_x_adds_to_the_tilt():
-    params = SensorParams(noise_scale=0.0, accel_offset_g=(0.0, 0.0, 0.0),
-                          misalignment_deg=(0.4, 0.0, 0.0))
+    params = SensorParams(
+        noise_scale=0.0, accel_offset_g=(0.0, 0.0, 0.0), misalignment_deg=(0.4, 0.0, 0.0)
+    )
     model = SensorModel(make_scenario("static", {"angle": "30"}).truth, params)
     ideal = model.ideal(np.array([1.0]))
     assert math.degrees(math.atan2(ideal[0, 1], ideal[0, 2])) == pytest.approx(30.4, abs=1e-9)
@@ -110,8 +118,9 @@ def test_filter_state_carries_across_blocks():
 
 
 def test_temperature_warms_up_and_moves_the_gyro_offset():
-    params = SensorParams(noise_scale=0.0, gyro_bias_walk_dps_per_sqrt_s=0.0,
-                          misalignment_deg=(0.0, 0.0, 0.0))
+    params = SensorParams(
+        noise_scale=0.0, gyro_bias_walk_dps_per_sqrt_s=0.0, misalignment_deg=(0.0, 0.0, 0.0)
+    )
     model = SensorModel(make_scenario("long").truth, params)
     start, later = model.ideal(np.array([0.0, 600.0]))
     assert start[3] == pytest.approx(params.ambient_temp_c)

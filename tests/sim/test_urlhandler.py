@@ -1,5 +1,5 @@
-"""sim:// through pyserial and tiltlog.ports: it must behave like a real port, and a bad URL
-must end as one clear sentence."""
+"""sim:// through pyserial and tiltlog.recording.ports: it must behave like a real port, and
+a bad URL must end as one clear sentence."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 import serial
 
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.ports import PortError, open_port
+from tiltlog.recording.ports import PortError, open_port
 from tiltlog.sim.url import SimUrlError, parse_sim_url
 
 from .streaming import Capture, open_sim
@@ -18,20 +18,38 @@ from .streaming import Capture, open_sim
 @pytest.mark.parametrize(
     ("url", "message"),
     [
-        ("sim://nosuch", "sim://nosuch could not be opened: there is no simulator scenario "
-         "'nosuch'; the scenarios are static, long, angles, steps, wheel, file."),
-        ("sim://wheel?rpmm=3", "sim://wheel?rpmm=3 could not be opened: the wheel scenario has "
-         "no option 'rpmm'; its options are decay, duration, mode, noise, radius, rest, rpm, "
-         "seed, spinup."),
-        ("sim://static?rate=5000", "sim://static?rate=5000 could not be opened: option 'rate' "
-         "must be a whole number of Hz from 1 to 1000, not '5000'."),
-        ("sim://static?speed=fast", "sim://static?speed=fast could not be opened: option "
-         "'speed' must be 'max', 'realtime' or a factor greater than 0, not 'fast'."),
-        ("sim://static?faults=zap:1", "sim://static?faults=zap:1 could not be opened: there is "
-         "no simulator fault 'zap'; the faults are bitflip, drop, garbage, text, traceback, eio, "
-         "eio_burst, reset, stall, eio_at, unplug."),
-        ("sim://static?rate=10&rate=20", "sim://static?rate=10&rate=20 could not be opened: "
-         "option 'rate' is given twice in 'sim://static?rate=10&rate=20'; give it once."),
+        (
+            "sim://nosuch",
+            "sim://nosuch could not be opened: there is no simulator scenario "
+            "'nosuch'; the scenarios are static, long, angles, steps, wheel, file.",
+        ),
+        (
+            "sim://wheel?rpmm=3",
+            "sim://wheel?rpmm=3 could not be opened: the wheel scenario has "
+            "no option 'rpmm'; its options are decay, duration, mode, noise, radius, rest, rpm, "
+            "seed, spinup.",
+        ),
+        (
+            "sim://static?rate=5000",
+            "sim://static?rate=5000 could not be opened: option 'rate' "
+            "must be a whole number of Hz from 1 to 1000, not '5000'.",
+        ),
+        (
+            "sim://static?speed=fast",
+            "sim://static?speed=fast could not be opened: option "
+            "'speed' must be 'max', 'realtime' or a factor greater than 0, not 'fast'.",
+        ),
+        (
+            "sim://static?faults=zap:1",
+            "sim://static?faults=zap:1 could not be opened: there is "
+            "no simulator fault 'zap'; the faults are bitflip, drop, garbage, text, traceback, "
+            "eio, eio_burst, reset, stall, eio_at, unplug.",
+        ),
+        (
+            "sim://static?rate=10&rate=20",
+            "sim://static?rate=10&rate=20 could not be opened: "
+            "option 'rate' is given twice in 'sim://static?rate=10&rate=20'; give it once.",
+        ),
     ],
 )
 def test_bad_urls_end_as_one_sentence(url, message):
@@ -46,10 +64,16 @@ def test_pyserial_itself_raises_its_own_exception_type():
 
 
 def test_url_options_are_parsed():
-    opts = parse_sim_url("sim://wheel?rpm=45&rate=500&speed=2.5&seed=9&ticks_start=12"
-                         "&faults=text:1")
+    opts = parse_sim_url(
+        "sim://wheel?rpm=45&rate=500&speed=2.5&seed=9&ticks_start=12&faults=text:1"
+    )
     assert (opts.scenario, opts.rate_hz, opts.speed, opts.seed, opts.ticks_start) == (
-        "wheel", 500, 2.5, 9, 12)
+        "wheel",
+        500,
+        2.5,
+        9,
+        12,
+    )
     assert dict(opts.scenario_options) == {"rpm": "45", "seed": "9"}
     assert opts.faults.text_per_s == 1.0
     assert parse_sim_url("sim://static").speed is None  # max by default

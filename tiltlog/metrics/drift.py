@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg
 from tiltlog.errors import TiltlogError
+from tiltlog.estimation.angles import unwrap_deg
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg, wrap_deg
 from tiltlog.errors import TiltlogError
+from tiltlog.estimation.angles import unwrap_deg, wrap_deg
 from tiltlog.metrics.noise import tukey_inliers
 
 

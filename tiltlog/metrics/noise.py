@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg
 from tiltlog.errors import TiltlogError
+from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.kalman import KalmanConfig, kalman_filter
 
 

@@ -19,8 +19,8 @@ from typing import Literal
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg
 from tiltlog.errors import TiltlogError
+from tiltlog.estimation.angles import unwrap_deg
 
 
 @dataclass(frozen=True)

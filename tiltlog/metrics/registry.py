@@ -9,8 +9,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from tiltlog.axis_check import check_gyro_axis
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.metrics.axis import check_gyro_axis
 from tiltlog.metrics.drift import drift_stats
 from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy
 from tiltlog.metrics.noise import noise_stats

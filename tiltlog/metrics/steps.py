@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg
 from tiltlog.errors import TiltlogError
+from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.metrics.holds import Hold
 
 SETTLING_BAND_DEG = 0.5

@@ -7,7 +7,7 @@ faults and I2C bursts, times (and durations) for the board events.
 Every link fault is applied to one frame the firmware writes, at the first frame at or after
 its due time, and only when the frame before it arrived intact (and, for damage, when the last
 frame carrying a sequence number did). That rule is what makes each injection show up in the
-host's decoder (tiltlog.stream) exactly once, under its own counter, however faults mix:
+host's decoder (tiltlog.wire.decoder) exactly once, under its own counter, however faults mix:
 
 * a bit flip (payload or CRC of a SAMPLE) is one CRC failure, one sequence gap of one frame and
   one discarded line of 32 bytes;
@@ -138,7 +138,7 @@ def parse_faults(text: str) -> FaultPlan:
 class FaultCounts:
     """How many of each fault the simulated device has injected so far.
 
-    Decoder counters they account for exactly (tiltlog.stream.LinkStats), with the rules in
+    Decoder counters they account for exactly (tiltlog.wire.decoder.LinkStats), with the rules in
     this module's docstring: ``crc_failures = bit_errors + dropped_bytes``;
     ``seq_gaps = bit_errors + dropped_bytes + stalls_with_loss``;
     ``frames_lost = bit_errors + dropped_bytes + stall_frames``;

@@ -1,7 +1,8 @@
 """``sim://`` for pyserial: the simulated board (tiltlog.sim.device) behind a real port's API.
 
 pyserial finds this module as ``protocol_sim`` in a package listed in
-``serial.protocol_handler_packages`` (tiltlog.ports.register_url_handlers adds it), like its own
+``serial.protocol_handler_packages`` (tiltlog.recording.ports.register_url_handlers adds it),
+like its own
 protocol_loop and protocol_socket; ``serial.serial_for_url("sim://wheel?rpm=30")`` then returns
 this class, opened. Reads honour ``timeout`` (None: block, 0: never wait, else seconds), errors
 are pyserial's own types, and once the simulated cable is pulled read and write fail exactly as
@@ -23,8 +24,9 @@ from tiltlog.sim.url import SimOptions, parse_sim_url
 
 
 def _clause(err: Exception) -> str:
-    # pyserial's messages are clauses ("could not open port …"), and tiltlog.ports puts them
-    # after "<port> could not be opened:": lower-case the first letter, drop the full stop.
+    # pyserial's messages are clauses ("could not open port …"), and tiltlog.recording.ports
+    # puts them after "<port> could not be opened:": lower-case the first letter, drop the
+    # full stop.
     text = str(err).strip().rstrip(".")
     return text[:1].lower() + text[1:]
 

@@ -20,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog import layout
-from tiltlog.bulk import decode_samples
-from tiltlog.device import DeviceInfo
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.mcap_writer import MAGIC
+from tiltlog.recording import layout
+from tiltlog.recording.mcap_writer import MAGIC
+from tiltlog.wire.columns import decode_samples
+from tiltlog.wire.device_info import DeviceInfo
 
 # A TRUTH frame as a record (docs/protocol.md): header, bp.TRUTH_FMT's payload, CRC.
 TRUTH_DTYPE = np.dtype(

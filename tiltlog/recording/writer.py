@@ -18,13 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog import __version__, layout, messages, units
-from tiltlog.device import DeviceInfo
+from tiltlog import __version__
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.mcap_writer import McapWriter
-from tiltlog.session import Session
-from tiltlog.stream import Batch, Error, Hello, LinkStats, Log, Reset, Status, TextLine, Truth
+from tiltlog.recording import layout, messages
+from tiltlog.recording.mcap_writer import McapWriter
+from tiltlog.recording.session import Session
+from tiltlog.wire import units
+from tiltlog.wire.decoder import Batch, Error, Hello, LinkStats, Log, Reset, Status, TextLine, Truth
+from tiltlog.wire.device_info import DeviceInfo
 
 LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
 

@@ -3,7 +3,7 @@
 Within a boot, each new t_us advances the clock by ``(t_us - previous) mod ticks_period``
 (docs/protocol.md, "Device time"), correct while frames arrive at least once per period.
 
-Across boots (the board reset; tiltlog.stream decides when) the timeline keeps going forward:
+Across boots (the board reset; tiltlog.wire.decoder decides when) the timeline keeps going forward:
 the first frame of boot k > 0 is placed at the previous boot's last time plus that frame's own
 t_us (ticks since the new boot began, assuming the board restarted less than one period before
 it), at least 1 µs later. So ``time_ns`` never decreases over a whole recording, and the boot

@@ -22,15 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.estimation.sweep import config_label, kalman_grid
 from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics.holds import hold_accuracy
 from tiltlog.metrics.noise import kalman_convergence, noise_stats
 from tiltlog.metrics.steps import step_responses
 from tiltlog.metrics.truth import against_truth
-from tiltlog.progress import progress
-from tiltlog.reader import open_recording
+from tiltlog.outputs.progress import progress
+from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayInputs, prepare
-from tiltlog.sweep import config_label, kalman_grid
 
 OBJECTIVES = ("truth", "reference", "noise")
 # A configuration must have settled by this share of a recording: judged on less than the

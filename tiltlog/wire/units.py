@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tiltlog.device import DeviceInfo
+from tiltlog.wire.device_info import DeviceInfo
 
 # Columns of the raw (n, 7) int16 block, in register order.
 AX, AY, AZ, TEMP, GX, GY, GZ = range(7)

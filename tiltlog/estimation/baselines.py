@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg, wrap_deg
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.estimation.angles import unwrap_deg, wrap_deg
 
 
 def accelerometer_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:

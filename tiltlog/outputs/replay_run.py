@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tiltlog.errors import TiltlogError
-from tiltlog.progress import progress
-from tiltlog.reader import open_recording
+from tiltlog.outputs.progress import progress
+from tiltlog.outputs.replay_mcap import series_columns, write_replay_mcap
+from tiltlog.outputs.report import format_results, results_json
+from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
-from tiltlog.replay_output import series_columns, write_replay_mcap
-from tiltlog.replay_report import format_results, results_json
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,7 +81,7 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
                 write_replay_mcap(recording, result, mcap_out)
                 written.append(mcap_out)
             if csv_out is not None:
-                from tiltlog.export import write_series_csv
+                from tiltlog.outputs.export import write_series_csv
 
                 truth = inputs.truth
                 write_series_csv(csv_out, series_columns(result, truth))

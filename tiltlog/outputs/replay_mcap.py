@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog import __version__, layout, messages
+from tiltlog import __version__
 from tiltlog.errors import TiltlogError
-from tiltlog.mcap_writer import McapWriter
-from tiltlog.reader import Recording
+from tiltlog.estimation.sweep import config_label
+from tiltlog.recording import layout, messages
+from tiltlog.recording.mcap_writer import McapWriter
+from tiltlog.recording.reader import Recording
 from tiltlog.replay import TrialResult
-from tiltlog.sweep import config_label
 
 BASELINES = ("acc", "gyro", "board")
 

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from tiltlog import __version__, layout
+from tiltlog import __version__
 from tiltlog.errors import TiltlogError
+from tiltlog.recording import layout
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,8 @@ class Topic:
     topic: str
     schema: str  # schema name, also the file tiltlog/schema/<schema>.json
     description: str
-    # Topics of another chunk group are written to chunks of their own (tiltlog.mcap_writer),
-    # so reading them decompresses nothing else.
+    # Topics of another chunk group are written to chunks of their own
+    # (tiltlog.recording.mcap_writer), so reading them decompresses nothing else.
     chunk_group: int = 0
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from tiltlog import layout
-from tiltlog.reader import Recording, open_recording
+from tiltlog.recording import layout
+from tiltlog.recording.reader import Recording, open_recording
 
 
 def recording_facts(rec: Recording) -> dict:

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tiltlog.errors import TiltlogError
-from tiltlog.progress import progress
-from tiltlog.reader import open_recording
+from tiltlog.outputs.progress import progress
+from tiltlog.outputs.report import STUDY_NOISE, format_results
+from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
-from tiltlog.replay_report import STUDY_NOISE, format_results
 
 EXPERIMENTS = ("static", "long", "angles", "steps", "wheel")  # the study's Exp 1 … 5
 DEFAULT_FOLDER = Path("tiltlog-demo")
@@ -72,9 +72,9 @@ def run_demo(
     force: bool = False,
     show_progress: bool | None = None,
 ) -> DemoResult:
-    from tiltlog.export import ExportOptions, export_csv
-    from tiltlog.replay_output import write_replay_mcap
-    from tiltlog.simulate import simulate_to_file
+    from tiltlog.cli.simulate import simulate_to_file
+    from tiltlog.outputs.export import ExportOptions, export_csv
+    from tiltlog.outputs.replay_mcap import write_replay_mcap
 
     if trials < 1:
         raise TiltlogError(f"--trials must be 1 or more, not {trials}.")

@@ -10,7 +10,7 @@ What is validated where:
 * ``check_crc`` (one ``binascii.crc32`` call per frame; CRC-32 has no vectorised form in
   numpy or binascii): the checksum of every record.
 * ``decode_samples`` validates nothing: it is meant for frames the incremental decoder
-  (tiltlog.stream) has already accepted, or that ``validate`` has approved.
+  (tiltlog.wire.decoder) has already accepted, or that ``validate`` has approved.
 """
 
 from __future__ import annotations

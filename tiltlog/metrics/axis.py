@@ -20,8 +20,8 @@ from typing import Literal
 
 import numpy as np
 
-from tiltlog.angles import unwrap_deg
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.estimation.angles import unwrap_deg
 
 AXES = ("x", "y", "z")
 Status = Literal["ok", "mismatch", "inconclusive"]

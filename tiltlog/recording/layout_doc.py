@@ -1,6 +1,7 @@
-"""docs/recording.md's generated tables: topics from tiltlog.layout, fields from the schemas.
+"""docs/recording.md's generated tables: topics from tiltlog.recording.layout, fields from
+the schemas.
 
-`python -m tiltlog.layout_doc` rewrites the marked sections of docs/recording.md in place;
+`python -m tiltlog.recording.layout_doc` rewrites the marked sections of docs/recording.md in place;
 tests/test_layout_doc.py fails when the doc and the code disagree.
 """
 
@@ -10,7 +11,7 @@ import re
 import sys
 from pathlib import Path
 
-from tiltlog import layout
+from tiltlog.recording import layout
 
 
 def topics_table() -> str:

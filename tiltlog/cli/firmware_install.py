@@ -63,7 +63,7 @@ def install_command(
 
 def exit_frame() -> bytes:
     """A CMD_EXIT frame (never containing 03 03, the loop's other way out)."""
-    from tiltlog.commands import CommandEncoder
+    from tiltlog.wire.commands import CommandEncoder
 
     return CommandEncoder().exit_to_repl()[1]
 

@@ -4,7 +4,7 @@ Feed it whatever the port returned; each ``feed()`` returns a ``Batch``:
 
 * ``batch.samples`` — every valid SAMPLE frame of the chunk as numpy columns (``SampleBlock``:
   seq, t_us, raw counts, on-board angle, unwrapped device ``time_ns``, ``boot`` index) plus the
-  raw frame bytes, decoded in bulk (tiltlog.bulk), never one Python object per sample;
+  raw frame bytes, decoded in bulk (tiltlog.wire.columns), never one Python object per sample;
 * ``batch.events`` — the rest, in stream order, as ``(index, record)`` pairs: ``index`` is the
   number of this batch's samples that came before the record. Records are ``Hello``,
   ``Status``, ``Ack``, ``Error``, ``Log``, ``Truth``, ``TextLine``, ``Reset`` and ``Frame``
@@ -42,7 +42,7 @@ therefore usually discarded whole.
 Sequence: every frame but TRUTH advances the board's u16 seq; a jump counts one gap and
 ``(seq - expected) mod 65536`` frames lost.
 
-Boots and device time (tiltlog.devclock): a board reset shows as a HELLO with seq 0 (unless
+Boots and device time (tiltlog.wire.clock): a board reset shows as a HELLO with seq 0 (unless
 that seq was exactly the one expected: a HELLO answering CMD_GET_INFO at the wrap), or, when
 that HELLO was lost, as a SAMPLE/STATUS whose seq is below ``RESTART_SEQ_WINDOW`` while the
 device clock stepped backwards (ticks_diff < 0); the frames of the new boot before it
@@ -70,9 +70,9 @@ from typing import Any
 
 import numpy as np
 
-from tiltlog import bulk
-from tiltlog.devclock import DeviceClock
 from tiltlog.firmware import binary_protocol as bp
+from tiltlog.wire import columns as bulk
+from tiltlog.wire.clock import DeviceClock
 
 RESTART_SEQ_WINDOW = 1024  # a sequence "restarted near 0" after a reset whose HELLO was lost
 DEFAULT_MAX_LINE = 1024  # bytes; a longer run without \n is cut into lines of this size

@@ -74,7 +74,7 @@ def record(
 ) -> None:
     """Record a board's samples losslessly into an MCAP file."""
     from tiltlog.record import RecordOptions, record_session
-    from tiltlog.session import parse_ref_angles
+    from tiltlog.recording.session import parse_ref_angles
 
     options = RecordOptions(
         port=port,
@@ -95,7 +95,7 @@ def record(
 @app.command()
 def ports() -> None:
     """List serial ports; likely tiltlog boards (RP2040, USB vendor 0x2E8A) are marked."""
-    from tiltlog.ports import describe_ports
+    from tiltlog.recording.ports import describe_ports
 
     typer.echo(describe_ports())
 
@@ -115,7 +115,7 @@ def simulate(
     Scenario and device options follow as --name value, e.g. --seed 2 --rate 1000
     --duration 60 --rpm 30 --faults bitflip:1 (all of them: docs/simulator.md).
     """
-    from tiltlog.simulate import parse_scenario_args, simulate_to_file
+    from tiltlog.cli.simulate import parse_scenario_args, simulate_to_file
 
     result = simulate_to_file(
         scenario, output, options=parse_scenario_args(list(ctx.args)), force=force, trial=trial
@@ -129,7 +129,7 @@ def info(
     json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Summarise a recording: duration, samples, rate, topics, link health, device, session."""
-    from tiltlog.info import describe_recording
+    from tiltlog.cli.info import describe_recording
 
     typer.echo(describe_recording(file, as_json=json_out))
 
@@ -186,9 +186,9 @@ def replay(
     force: Annotated[bool, typer.Option(help="Overwrite existing output files.")] = False,
 ) -> None:
     """Re-run filter configurations over recordings; print the study's metrics."""
+    from tiltlog.estimation.sweep import kalman_grid, split_names
+    from tiltlog.outputs.replay_run import ReplayRequest, run_replay
     from tiltlog.replay import ReplayOptions
-    from tiltlog.replay_run import ReplayRequest, run_replay
-    from tiltlog.sweep import kalman_grid, split_names
 
     options = ReplayOptions(
         configs=kalman_grid(q, q_bias, r),
@@ -232,8 +232,8 @@ def tune(
     top: Annotated[int, typer.Option(help="How many of the best to list.")] = 10,
 ) -> None:
     """Search the Kalman configuration space; print the best and the trade-off."""
-    from tiltlog.tune import TuneOptions, format_tune
-    from tiltlog.tune import tune as run_tune
+    from tiltlog.outputs.tune import TuneOptions, format_tune
+    from tiltlog.outputs.tune import tune as run_tune
 
     options = TuneOptions(objective=objective, max_settling_s=max_settling, q=q, q_bias=q_bias, r=r)
     result = run_tune(list(files), options, show_progress=sys.stderr.isatty())
@@ -253,8 +253,8 @@ def export(
     force: Annotated[bool, typer.Option(help="Overwrite an existing CSV file.")] = False,
 ) -> None:
     """Write a recording as one merged CSV table: time in seconds first, units in the names."""
-    from tiltlog.export import ExportOptions, export_csv
-    from tiltlog.sweep import split_names
+    from tiltlog.estimation.sweep import split_names
+    from tiltlog.outputs.export import ExportOptions, export_csv
 
     options = ExportOptions(
         topics=split_names(topics) if topics else None, start_s=start, end_s=end, force=force
@@ -272,7 +272,7 @@ def demo(
     force: Annotated[bool, typer.Option(help="Overwrite the demo's files in the folder.")] = False,
 ) -> None:
     """The study's five experiments on the simulated device: record, replay, compare."""
-    from tiltlog.demo import run_demo
+    from tiltlog.cli.demo import run_demo
 
     typer.echo(run_demo(folder, trials=trials, force=force).report())
 
@@ -284,7 +284,7 @@ def firmware_install(
     dry_run: Annotated[bool, typer.Option(help="Print the mpremote commands only.")] = False,
 ) -> None:
     """Copy the tiltlog firmware onto a MicroPython board with mpremote."""
-    from tiltlog.firmware_install import install, planned_command
+    from tiltlog.cli.firmware_install import install, planned_command
 
     if dry_run:
         typer.echo(planned_command(port))

@@ -1,7 +1,7 @@
 """`tiltlog export FILE --csv OUT`: a recording as one table, one row per sample, for R.
 
 Every value is derived from the lossless `/imu/frames` samples (the raw counts and the board's
-scale factors and calibrated bias, via tiltlog.units), never from the rounded JSON topics. The
+scale factors and calibrated bias, via tiltlog.wire.units), never from the rounded JSON topics. The
 gyro-integrated angle is computed exactly as the recorder computes `/tilt.angle_gyro_deg`:
 the bias-corrected rate integrated over device-time steps, restarted at the accelerometer angle
 at the first sample of each board boot; so the two agree to the 9 significant digits /tilt
@@ -26,12 +26,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tiltlog import layout, units
-from tiltlog.csv_out import check_output_path, write_series_csv
 from tiltlog.errors import TiltlogError
-from tiltlog.filters import gyro_integrated_angle
-from tiltlog.reader import Recording, open_recording, truth_columns
-from tiltlog.references import nearest_samples, recording_holds
+from tiltlog.estimation.baselines import gyro_integrated_angle
+from tiltlog.metrics.references import nearest_samples, recording_holds
+from tiltlog.outputs.csv_writer import check_output_path, write_series_csv
+from tiltlog.recording import layout
+from tiltlog.recording.reader import Recording, open_recording, truth_columns
+from tiltlog.wire import units
 
 __all__ = [
     "ExportError",
@@ -235,8 +236,8 @@ def _marker_column(time_s: np.ndarray, markers) -> np.ndarray:
 
 def _reference_column(time_s: np.ndarray, holds) -> np.ndarray:
     """The reference angle in force at each sample, NA where none: the holds replay's metrics
-    use (tiltlog.references — reference markers, else a simulation's truth), in time order, so
-    a later hold wins a shared sample."""
+    use (tiltlog.metrics.references — reference markers, else a simulation's truth), in time
+    order, so a later hold wins a shared sample."""
     ref = np.full(len(time_s), np.nan)
     for hold in holds:
         ref[(time_s >= hold.start_s) & (time_s <= hold.end_s)] = hold.reference_deg
