@@ -34,6 +34,10 @@ SEQ_MODULO = const(65536)
 # time.ticks_us() wraps at this period on the RP2040; HELLO reports the board's own value.
 TICKS_PERIOD_RP2040 = const(1 << 30)
 
+# Ctrl-C. Twice in a row while the board is not streaming, it leaves the loop for the REPL
+# (what mpremote and Thonny send); so no host command frame may contain 03 03.
+CTRL_C = const(0x03)
+
 # ---- frame types, board -> host ----
 HELLO = const(0x01)
 SAMPLE = const(0x02)
@@ -134,7 +138,6 @@ ACK_FMT = "<BH"  # command type, command seq
 ACK_SIZE = const(3)
 ERROR_FMT = "<BHB"  # command type, command seq, error code; UTF-8 message fills the rest
 ERROR_SIZE = const(4)
-LOG_FMT = "<B"  # level; UTF-8 text fills the rest
 TRUTH_FMT = "<Iff"  # device time of the sample, true angle (deg), true rate (deg/s)
 TRUTH_FIELDS = ("t_us", "angle_deg", "rate_dps")
 TRUTH_SIZE = const(12)
@@ -145,6 +148,20 @@ CALIBRATE_FMT = "<H"
 
 MIN_RATE_HZ = const(1)
 MAX_RATE_HZ = const(1000)
+
+
+def after_ctrl_c_twice(data, prev):
+    """Index just past the first two consecutive CTRL_C bytes in data, or -1 if there are none.
+
+    prev is the byte that came before data (-1 for none), so a pair split across two reads
+    counts too. (A plain loop: MicroPython's bytes do not support `int in bytes`.)
+    """
+    for i in range(len(data)):
+        byte = data[i]
+        if byte == CTRL_C and prev == CTRL_C:
+            return i + 1
+        prev = byte
+    return -1
 
 
 def frame_crc(buf, length):

@@ -28,7 +28,6 @@ except ImportError:  # CPython: there is no Ctrl-C hook to move out of the way
 
 _unpack_from = struct.unpack_from
 _SAMPLE_FRAME_SIZE = bp.SAMPLE_FRAME_SIZE
-_CTRL_C = 3
 _MAX_CALIB_SAMPLES = 10000  # CMD_CALIBRATE blocks the loop: at most ~10 s at 1 kHz
 
 # Payload length each command must have; a command not listed is unknown.
@@ -290,13 +289,9 @@ class Firmware:
     # ---- input and commands ----
 
     def _on_input(self, data, now):
-        if not self.streaming and _CTRL_C in data:
-            prev = self._last_in
-            for byte in data:
-                if byte == _CTRL_C and prev == _CTRL_C:
-                    self._leave()  # Ctrl-C twice while idle: mpremote / Thonny want the REPL
-                    return
-                prev = byte
+        if not self.streaming and bp.after_ctrl_c_twice(data, self._last_in) >= 0:
+            self._leave()  # Ctrl-C twice while idle: mpremote / Thonny want the REPL
+            return
         self._last_in = data[-1]
         for ftype, seq, payload in self._reader.feed(data):
             self._command(ftype, seq, payload, now)
@@ -323,50 +318,62 @@ class Firmware:
             self.streaming = False
             self._led(False)
         elif ftype == bp.CMD_SET_RATE:
-            rate = struct.unpack(bp.SET_RATE_FMT, payload)[0]
-            if not bp.MIN_RATE_HZ <= rate <= bp.MAX_RATE_HZ:
-                return self._refuse(
-                    ftype, seq, bp.ERR_BAD_VALUE, "rate %d Hz is outside 1..1000" % rate
-                )
-            self.sample_rate_hz = rate
-            self._period = _period_us(rate)
-            self._restart_schedule(now)
-            self._ack(ftype, seq)
-            self._send(self.encoder.hello(self.info()))
+            self._set_rate(seq, payload, now)
         elif ftype == bp.CMD_SET_FILTER:
-            values = struct.unpack(bp.SET_FILTER_FMT, payload)
-            for x in values:
-                if not 0.0 < x < 1e30:  # also refuses NaN and infinity
-                    return self._refuse(
-                        ftype, seq, bp.ERR_BAD_VALUE, "filter parameters must be > 0 and finite"
-                    )
-            kal = self.filter
-            kal.q_angle, kal.q_bias, kal.r_measure = values
-            self._restart_schedule(now)
-            self._ack(ftype, seq)
-            self._send(self.encoder.hello(self.info()))  # the recording states what runs
+            self._set_filter(seq, payload, now)
         elif ftype == bp.CMD_CALIBRATE:
-            n = struct.unpack(bp.CALIBRATE_FMT, payload)[0]
-            if not 1 <= n <= _MAX_CALIB_SAMPLES:
-                return self._refuse(
-                    ftype,
-                    seq,
-                    bp.ERR_BAD_VALUE,
-                    "calibration takes 1..%d samples, not %d" % (_MAX_CALIB_SAMPLES, n),
-                )
-            try:
-                self.calibrate(n)
-            except OSError as err:  # SensorError included
-                return self._refuse(ftype, seq, bp.ERR_SENSOR, str(err.args[0]))
-            self._restart_schedule(self._ticks_us())  # calibration took time
-            self._ack(ftype, seq)
-            self._send(self.encoder.hello(self.info()))
+            self._recalibrate(seq, payload)
         elif ftype == bp.CMD_GET_INFO:
             self._send(self.encoder.hello(self.info()))
             self._ack(ftype, seq)
         else:  # CMD_EXIT
             self._ack(ftype, seq)
             self._leave()
+
+    def _set_rate(self, seq, payload, now):
+        ftype = bp.CMD_SET_RATE
+        rate = struct.unpack(bp.SET_RATE_FMT, payload)[0]
+        if not bp.MIN_RATE_HZ <= rate <= bp.MAX_RATE_HZ:
+            return self._refuse(
+                ftype, seq, bp.ERR_BAD_VALUE, "rate %d Hz is outside 1..1000" % rate
+            )
+        self.sample_rate_hz = rate
+        self._period = _period_us(rate)
+        self._restart_schedule(now)
+        self._ack(ftype, seq)
+        self._send(self.encoder.hello(self.info()))
+
+    def _set_filter(self, seq, payload, now):
+        ftype = bp.CMD_SET_FILTER
+        values = struct.unpack(bp.SET_FILTER_FMT, payload)
+        for x in values:
+            if not 0.0 < x < 1e30:  # also refuses NaN and infinity
+                return self._refuse(
+                    ftype, seq, bp.ERR_BAD_VALUE, "filter parameters must be > 0 and finite"
+                )
+        kal = self.filter
+        kal.q_angle, kal.q_bias, kal.r_measure = values
+        self._restart_schedule(now)
+        self._ack(ftype, seq)
+        self._send(self.encoder.hello(self.info()))  # the recording states what runs
+
+    def _recalibrate(self, seq, payload):
+        ftype = bp.CMD_CALIBRATE
+        n = struct.unpack(bp.CALIBRATE_FMT, payload)[0]
+        if not 1 <= n <= _MAX_CALIB_SAMPLES:
+            return self._refuse(
+                ftype,
+                seq,
+                bp.ERR_BAD_VALUE,
+                "calibration takes 1..%d samples, not %d" % (_MAX_CALIB_SAMPLES, n),
+            )
+        try:
+            self.calibrate(n)
+        except OSError as err:  # SensorError included
+            return self._refuse(ftype, seq, bp.ERR_SENSOR, str(err.args[0]))
+        self._restart_schedule(self._ticks_us())  # calibration took time
+        self._ack(ftype, seq)
+        self._send(self.encoder.hello(self.info()))
 
     def _start_streaming(self, now):
         self.streaming = True
@@ -479,7 +486,7 @@ class BoardPort:
                 break
             buf[n] = byte[0]
             n += 1
-            if byte[0] == _CTRL_C and prev == _CTRL_C:
+            if bp.after_ctrl_c_twice(byte, prev) >= 0:
                 prev = -1
                 break
             prev = byte[0]

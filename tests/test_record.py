@@ -27,101 +27,6 @@ from tiltlog.sim.url import parse_sim_url
 from tiltlog.wire.decoder import StreamDecoder
 
 
-class TeeDevice:
-    """A SimulatedDevice that also keeps every byte it handed to the pty, and each boot's
-    firmware (a reset replaces it), so a test knows what was sent."""
-
-    def __init__(self, device: SimulatedDevice) -> None:
-        self._device = device
-        self.chunks: list[bytes] = []
-        self.delivered = 0  # bytes handed to the pty so far
-        self._firmwares: dict[int, object] = {}
-
-    def _note_firmware(self) -> None:
-        fw = self._device.firmware
-        if fw is not None:
-            self._firmwares[id(fw)] = fw
-
-    def read(self, size: int = 1, timeout: float | None = None) -> bytes:
-        self._note_firmware()
-        try:
-            data = self._device.read(size, timeout=timeout)
-        finally:
-            self._note_firmware()
-        if data:
-            self.chunks.append(data)
-            self.delivered += len(data)
-        return data
-
-    def __getattr__(self, name):
-        return getattr(self._device, name)
-
-    @property
-    def samples_sent(self) -> int:
-        """SAMPLE frames the firmware wrote, over every boot (not those a stall refused)."""
-        self._note_firmware()
-        return sum(fw.samples for fw in self._firmwares.values())
-
-    def drain(self) -> None:
-        """What the device made but the pty never took (after the recorder stopped)."""
-        with contextlib.suppress(Exception):
-            self.chunks.append(self._device.read(1 << 24, timeout=0))
-
-    def decoded(self) -> tuple[np.ndarray, StreamDecoder]:
-        """The valid SAMPLE frames (32 bytes each, as sent) in everything delivered."""
-        decoder = StreamDecoder()
-        frames = [decoder.feed(c).samples.frames for c in self.chunks]
-        frames.append(decoder.finish().samples.frames)
-        data = np.frombuffer(b"".join(frames), np.uint8)
-        return data.reshape(-1, bp.SAMPLE_FRAME_SIZE), decoder
-
-
-@contextlib.contextmanager
-def served(url: str):
-    """(bridge, tee): the simulated device of `url` on a pty; bridge.path is the device node."""
-    tee = TeeDevice(SimulatedDevice(parse_sim_url(url)))
-    bridge = PtyBridge(tee)
-    try:
-        yield bridge, tee
-    finally:
-        bridge.close()
-
-
-def wait_for(condition, what: str, timeout: float = 60.0, every: float = 0.01) -> None:
-    """Polls `condition` until it holds (a poll on an observable fact, not a guessed sleep)."""
-    end = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(every)
-
-
-def channel_counts(report: dict) -> dict[str, int]:
-    return {c["topic"]: c["count"] for c in report["channels"]}
-
-
-def recorded_frames(path: Path) -> np.ndarray:
-    """The /imu/frames store: every recorded SAMPLE frame as received, (n, 32) uint8."""
-    rec = open_recording(path)
-    raw = b"".join(base64.b64decode(m["sample_frames"]) for m in rec._frame_batches())
-    frames = np.frombuffer(raw, np.uint8).reshape(-1, bp.SAMPLE_FRAME_SIZE)
-    assert len(rec.load_samples()) == len(frames)  # and replay's loader sees the same samples
-    return frames
-
-
-def assert_judged_complete(path: Path, samples: int) -> dict:
-    """Foxglove's reader opens it, every message validates, /imu and /tilt hold `samples`."""
-    report = check_mcap(path)
-    counts = channel_counts(report)
-    assert counts[layout.IMU.topic] == samples
-    assert counts[layout.TILT.topic] == samples
-    names = {m["name"] for m in report["metadata"]}
-    assert {layout.META_SESSION, layout.META_DEVICE, layout.META_LINK_SUMMARY} <= names
-    rec = open_recording(path)
-    assert not rec.recovered  # the summary section and its indexes are there
-    return counts
-
-
 def test_ten_minutes_at_1khz_through_a_pty_lose_no_frame(tmp_path):
     """600 000 samples (10 min of device time at 1 kHz) recorded from a real device node:
     exactly the frames the board sent in those 10 minutes, byte for byte, nothing lost."""
@@ -140,7 +45,7 @@ def test_ten_minutes_at_1khz_through_a_pty_lose_no_frame(tmp_path):
 
     sent, decoder = tee.decoded()
     assert len(sent) == sent_total > 600_000  # the board ran on while the recorder stopped
-    assert decoder.stats.crc_failures == decoder.stats.seq_gaps == 0
+    assert decoder.stats.crc_errors == decoder.stats.sequence_gaps == 0
     got = recorded_frames(path)
     assert np.array_equal(got, sent[:600_000])  # every frame of the ten minutes, as sent
     summary = open_recording(path).link_summary

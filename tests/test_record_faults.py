@@ -23,8 +23,9 @@ from tests.test_record import (
     recorded_frames,
     wait_for,
 )
+from tiltlog.errors import Disconnected
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.record import Disconnected, RecordOptions, record_session
+from tiltlog.record import RecordOptions, record_session
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
 from tiltlog.sim.device import SimulatedDevice

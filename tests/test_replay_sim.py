@@ -16,6 +16,7 @@ from tests.realclients import check_mcap
 from tests.streams_for_recording import board_stream
 from tests.test_recording_writer import record_bytes
 from tiltlog.cli.simulate import simulate_to_file
+from tiltlog.errors import ReplayError
 from tiltlog.firmware import config as fwconfig
 from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics.noise import kalman_convergence
@@ -24,7 +25,7 @@ from tiltlog.outputs.report import format_results
 from tiltlog.outputs.tune import TuneOptions, tune
 from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
-from tiltlog.replay import ReplayError, ReplayOptions, prepare, replay_recording
+from tiltlog.replay import ReplayOptions, prepare, replay_recording
 from tiltlog.sim.lowpass import lowpass_coefficient
 from tiltlog.sim.sensor_model import FIRMWARE_DEFAULT_CONFIG, SensorParams
 

@@ -1,5 +1,9 @@
-"""The errors tiltlog reports to the user: each one a whole sentence saying what went wrong and
-what to do. The CLI turns any TiltlogError into that sentence and a non-zero exit code."""
+"""Every error tiltlog reports to the user, one class per kind of failure.
+
+Each is raised with a whole sentence that says what went wrong and what to do; the CLI prints
+that sentence and exits with ``exit_code`` (1), with no traceback. Catch a kind (``PortError``,
+``RecordingError`` …) where a caller can do something about it, ``TiltlogError`` at the boundary.
+"""
 
 
 class TiltlogError(Exception):
@@ -9,4 +13,71 @@ class TiltlogError(Exception):
 
 
 class ConfigError(TiltlogError):
-    """An invalid option or filter parameter, such as a non-positive noise variance."""
+    """An invalid option or parameter: a non-positive noise variance, an unknown experiment,
+    metric, filter or objective, a duration or rate out of range."""
+
+
+class DataError(TiltlogError):
+    """Data a computation cannot work with: too few samples, series of different lengths,
+    time steps that are not positive, a step too small to measure."""
+
+
+class PortError(TiltlogError):
+    """The serial port could not be found or opened."""
+
+
+class BoardError(TiltlogError):
+    """The device on the port refused a request, did not answer it, or speaks a newer
+    protocol."""
+
+
+class NotATiltlogBoard(BoardError):
+    """The device on the port never sent a tiltlog HELLO: not the tiltlog firmware."""
+
+
+class Disconnected(TiltlogError):
+    """The port failed mid-recording: a pulled cable, a board that went away."""
+
+
+class RecordingError(TiltlogError):
+    """A file that is not a readable tiltlog recording, or lacks what was asked of it."""
+
+
+class OutputError(TiltlogError):
+    """An output file that cannot or must not be written."""
+
+
+class DiskFullError(OutputError):
+    """The disk filled up while writing."""
+
+
+class ReplayError(TiltlogError):
+    """A replay that cannot give what was asked of it."""
+
+
+class TuneError(TiltlogError):
+    """A tune whose objective cannot be scored on the recordings given."""
+
+
+class ExportError(TiltlogError):
+    """An export that cannot be made as asked: unknown topics, a range outside the file."""
+
+
+class FirmwareInstallError(TiltlogError):
+    """mpremote is missing or failed, or the firmware files are not where they should be."""
+
+
+class SimulatorError(TiltlogError):
+    """A simulated device that cannot be built as asked."""
+
+
+class ScenarioError(SimulatorError):
+    """An unknown scenario, or a scenario option it does not take or cannot use."""
+
+
+class FaultSpecError(SimulatorError, ValueError):
+    """A malformed fault list (pyserial reports a ValueError from a URL as a bad URL)."""
+
+
+class SimUrlError(SimulatorError, ValueError):
+    """A sim:// URL that cannot be understood (a ValueError, as pyserial expects)."""

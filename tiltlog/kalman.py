@@ -64,7 +64,7 @@ from typing import Literal
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.errors import ConfigError, DataError
 
 Precision = Literal["float64", "float32"]
 Backend = Literal["auto", "numba", "numpy", "python"]
@@ -134,7 +134,7 @@ def kalman_filter(
     if precision not in ("float64", "float32"):
         raise ConfigError(f"Precision must be 'float64' or 'float32', not {precision!r}.")
     dtype = np.float32 if precision == "float32" else np.float64
-    acc, rate, steps = _checked_inputs(acc_angle, gyro_rate, dt, dtype)
+    acc, rate, steps = filter_inputs(acc_angle, gyro_rate, dt, dtype)
     n, n_cfg = acc.shape[0], len(configs)
 
     q_angle = np.array([c.q_angle for c in configs], dtype=dtype)
@@ -258,20 +258,28 @@ def board_dt(dt_us: np.ndarray) -> np.ndarray:
     return np.asarray(dt_us).astype(np.float32) / np.float32(1_000_000.0)
 
 
-def _checked_inputs(
+def filter_inputs(
     acc_angle: np.ndarray, gyro_rate: np.ndarray, dt: np.ndarray | float, dtype: type
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The inputs every filter here and in tiltlog.estimation takes, checked: contiguous arrays
+    of dtype, the angle and rate 1-D of one length, dt one positive step per sample."""
     acc = np.ascontiguousarray(acc_angle, dtype=dtype)
     rate = np.ascontiguousarray(gyro_rate, dtype=dtype)
     if acc.ndim != 1 or acc.shape != rate.shape or acc.size == 0:
-        raise TiltlogError(
+        raise DataError(
             "The accelerometer angle and gyro rate must be non-empty 1-D series of one length, "
             f"not shapes {np.shape(acc_angle)} and {np.shape(gyro_rate)}."
         )
-    steps = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=dtype), acc.shape))
+    return acc, rate, time_steps(dt, acc.shape[0], dtype)
+
+
+def time_steps(dt: np.ndarray | float, n: int, dtype: type = np.float64) -> np.ndarray:
+    """dt as one step per sample (a scalar is repeated); each after the first must be a
+    positive finite number (dt[0] is never used)."""
+    steps = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=dtype), (n,)))
     if not np.all(np.isfinite(steps[1:]) & (steps[1:] > 0)):
-        raise TiltlogError("Every time step dt after the first must be a positive finite number.")
-    return acc, rate, steps
+        raise DataError("Every time step dt after the first must be a positive finite number.")
+    return steps
 
 
 def _output_buffer(out: np.ndarray | None, shape: tuple[int, int], dtype: type) -> np.ndarray:
@@ -290,19 +298,46 @@ def _initial_state(first_angle, n_cfg: int, dtype: type) -> list:
     return [angle, *(np.zeros(n_cfg, dtype=dtype) for _ in range(5))]  # bias, P00, P01, P10, P11
 
 
-def _make_kalman_loop(wrap_output: bool, keep_history: bool):
-    """The scalar loops, samples outside and configurations inside, for numba to compile.
+def _fold_turn(a):
+    """One angle folded into [-180, 180) in float64, for output: the scalar form of _fold."""
+    w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
+    return w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
 
-    The flags are closure constants, so numba compiles (and caches) one lean variant for each:
-    a store a variant does not need costs up to 30 %, and a run-time branch around it stops the
-    configuration loop from vectorising at all. For the same reason the innovation wrap is
-    computed branch-free and selected; half = +inf turns it off.
+
+def _short_way_round(y, half, full, zero, per_turn):
+    """The innovation y taken the short way round, ``(y + 180) % 360 − 180`` when y is outside
+    [−180, 180), else y itself, computed branch-free so the configuration loop vectorises (the
+    conditional expressions compile to selects); half = +inf turns the wrap off.
 
     ``(y + 180) % 360`` (floored, as Python and MicroPython do it) is rebuilt from operations that
     vectorise: ``x − 360·trunc(x · (1/360))`` is fmod(x, 360) exactly once the quotient, which may
     be one off near an integer, is corrected (the subtraction itself is exact); then a negative
     remainder gets 360 added, the one rounding step the floored % has. Tests hold it to the
     firmware's own ``%`` bit for bit.
+    """
+    x = y + half
+    r = x - full * np.trunc(x * per_turn)
+    if x >= zero:
+        r = r - full if r >= full else (r + full if r < zero else r)
+    else:
+        r = r + full if r <= -full else (r - full if r > zero else r)
+    r = r + full if r < zero else r
+    return r - half if (y >= half or y < -half) else y
+
+
+# What the compiled loop calls: _fold_turn and _short_way_round, replaced by their numba
+# versions (inlined) before the loop is first compiled. They are globals, not closure variables,
+# because numba caches a function that calls global dispatchers, but not one that captures them.
+_inline_fold = None
+_inline_wrap = None
+
+
+def _make_kalman_loop(wrap_output: bool, keep_history: bool):
+    """The scalar loops, samples outside and configurations inside, for numba to compile.
+
+    The flags are closure constants, so numba compiles (and caches) one lean variant for each:
+    a store a variant does not need costs up to 30 %, and a run-time branch around it stops the
+    configuration loop from vectorising at all.
     """
 
     def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
@@ -311,12 +346,7 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
         zero = full - full  # constants in the state's precision (half may be +inf)
         per_turn = (full / full) / full  # 1/360 rounded: a quotient only needs to be near
         for c in range(n_cfg):
-            a = angle[c]
-            if wrap_output:
-                w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
-                out_angle[0, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
-            else:
-                out_angle[0, c] = a
+            out_angle[0, c] = _inline_fold(angle[c]) if wrap_output else angle[c]
         for i in range(1, acc.shape[0]):
             new_angle = acc[i]
             new_rate = rate[i]
@@ -335,15 +365,7 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
                 s = q00 + r_measure[c]
                 k0 = q00 / s
                 k1 = q10 / s
-                y = new_angle - a
-                x = y + half
-                r = x - full * np.trunc(x * per_turn)
-                if x >= zero:
-                    r = r - full if r >= full else (r + full if r < zero else r)
-                else:
-                    r = r + full if r <= -full else (r - full if r > zero else r)
-                r = r + full if r < zero else r
-                y = r - half if (y >= half or y < -half) else y
+                y = _inline_wrap(new_angle - a, half, full, zero, per_turn)
                 a += k0 * y
                 b += k1 * y
                 p00[c] = q00 - k0 * q00
@@ -352,11 +374,7 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
                 p11[c] = q11 - k1 * q01
                 angle[c] = a
                 bias[c] = b
-                if wrap_output:  # folded into [-180, 180) in float64, for output only
-                    w = a - 360.0 * np.floor((a + 180.0) * _PER_TURN)
-                    out_angle[i, c] = w - 360.0 if w >= 180.0 else (w + 360.0 if w < -180.0 else w)
-                else:
-                    out_angle[i, c] = a
+                out_angle[i, c] = _inline_fold(a) if wrap_output else a  # float64, for output only
                 if keep_history:
                     out_bias[i, c] = b
                     out_gain[i, c] = k0
@@ -456,6 +474,10 @@ def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool, wor
     if key not in _compiled_loops:
         import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
 
+        global _inline_fold, _inline_wrap
+        if _inline_fold is None:
+            inline = numba.njit(inline="always", cache=True, error_model="numpy")
+            _inline_fold, _inline_wrap = inline(_fold_turn), inline(_short_way_round)
         _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(
             _make_kalman_loop(wrap_output, keep_history)
         )

@@ -19,26 +19,21 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import BoardError, ConfigError, Disconnected, NotATiltlogBoard, TiltlogError
+from tiltlog.experiments import Experiment
+from tiltlog.files import check_output_path
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording import layout
 from tiltlog.recording.ports import open_port
-from tiltlog.recording.session import Session, check_output_path, default_output_path, utc_now_iso
-from tiltlog.recording.writer import LOG_INFO, LOG_WARNING, RecordingWriter
+from tiltlog.recording.session import Session, default_output_path, utc_now_iso
+from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.commands import CommandEncoder
-from tiltlog.wire.decoder import Ack, Error, Reset, StreamDecoder, TextLine
+from tiltlog.wire.decoder import StreamDecoder
+from tiltlog.wire.records import Ack, Error, Reset, TextLine
 
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
 READ_CHUNK = 65536
-
-
-class NotATiltlogBoard(TiltlogError):
-    pass
-
-
-class Disconnected(TiltlogError):
-    pass
 
 
 @dataclass(frozen=True)
@@ -47,7 +42,7 @@ class RecordOptions:
     output: Path | None = None
     duration_s: float | None = None
     rate_hz: int | None = None
-    experiment: str = "free"
+    experiment: Experiment = Experiment.FREE
     trial: int = 1
     note: str = ""
     ref_angles: tuple[float, ...] = ()
@@ -187,8 +182,8 @@ class _Link:
             if isinstance(reply, Ack):
                 return
             if isinstance(reply, Error):
-                raise TiltlogError(f"The board refused to {what}: {reply.message}.")
-        raise TiltlogError(
+                raise BoardError(f"The board refused to {what}: {reply.message}.")
+        raise BoardError(
             f"The board did not answer the request to {what} within {timeout:g} s; "
             "check the cable and try again."
         )
@@ -221,7 +216,7 @@ def _not_a_board_message(port: str, text: list[str]) -> str:
     )
 
 
-def _as_disconnect(err: Exception) -> TiltlogError:
+def _as_disconnect(err: Exception) -> Disconnected:
     return Disconnected(f"the port failed ({err})")
 
 
@@ -237,9 +232,9 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
         scenario=options.port if options.port.startswith("sim://") else "",
     )
     if options.duration_s is not None and options.duration_s <= 0:
-        raise TiltlogError(f"--duration must be positive, not {options.duration_s:g}.")
+        raise ConfigError(f"--duration must be positive, not {options.duration_s:g}.")
     if options.rate_hz is not None and not bp.MIN_RATE_HZ <= options.rate_hz <= bp.MAX_RATE_HZ:
-        raise TiltlogError(
+        raise ConfigError(
             f"--rate must be between {bp.MIN_RATE_HZ} and {bp.MAX_RATE_HZ} Hz, "
             f"not {options.rate_hz}."
         )
@@ -283,11 +278,13 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
             link.send(link.commands.stop())  # a board left streaming by an earlier session
             link.hello()
             _start_streaming(link, options)
-            writer.log(LOG_INFO, f"recording started on {options.port}", "tiltlog", time.time_ns())
+            writer.log(
+                bp.LOG_INFO, f"recording started on {options.port}", "tiltlog", time.time_ns()
+            )
             _loop(link, writer, options, stop, state, started, display, keys)
         except Disconnected as err:
             stop.request("the board disconnecting")
-            writer.log(LOG_WARNING, f"port lost: {err}", "tiltlog", time.time_ns())
+            writer.log(bp.LOG_WARNING, f"port lost: {err}", "tiltlog", time.time_ns())
             failure = err
         except TiltlogError as err:
             failure = err
@@ -307,7 +304,7 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
         duration_s=writer.duration_s,
         stop_reason=stop.reason or "the end",
         frames_lost=stats.frames_lost,
-        crc_errors=stats.crc_failures,
+        crc_errors=stats.crc_errors,
         resets=stats.resets,
     )
     if isinstance(failure, Disconnected):
@@ -316,7 +313,8 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
             f"holds all {result.samples} samples received. Check the cable and record again."
         )
     if failure is not None:
-        raise TiltlogError(f"{failure} {path} keeps the {result.samples} samples received.")
+        # The same kind of failure, now saying that what was received is kept.
+        raise type(failure)(f"{failure} {path} keeps the {result.samples} samples received.")
     return result
 
 
@@ -336,7 +334,10 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
             # A reset board boots idle (new HELLO, seq 0): ask it to stream again.
             link.resets_to_handle = 0
             writer.log(
-                LOG_WARNING, "the board reset; asking it to stream again", "tiltlog", time.time_ns()
+                bp.LOG_WARNING,
+                "the board reset; asking it to stream again",
+                "tiltlog",
+                time.time_ns(),
             )
             _start_streaming(link, options)
         now = time.monotonic()
@@ -367,7 +368,7 @@ def _update_state(state: LiveState, link: _Link, writer: RecordingWriter, elapse
     state.samples = writer.samples_written
     state.frames_ok = stats.frames_ok
     state.frames_lost = stats.frames_lost
-    state.crc_errors = stats.crc_failures
+    state.crc_errors = stats.crc_errors
     state.resets = stats.resets
     state.bytes_discarded = stats.bytes_discarded
     state.angle_acc = writer.last_acc_angle

@@ -7,7 +7,7 @@ configurations (a sweep is one vectorised pass) and, if asked, a complementary f
 metrics the session's experiment calls for. It also re-runs the board's filter in float32 from
 the recording's HELLO and says how closely that reproduces the board's angle.
 
-Pure computation over arrays: no printing, no files written (see replay_output, replay_report).
+Pure computation over arrays: no printing, no files written (tiltlog.outputs does that).
 """
 
 from __future__ import annotations
@@ -17,16 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
-from tiltlog.estimation.angles import unwrap_deg
-from tiltlog.estimation.baselines import (
-    ComplementaryConfig,
-    complementary_filter,
-    gyro_integrated_angle,
-)
+from tiltlog.errors import ConfigError, ReplayError
+from tiltlog.estimation.angles import unwrap_deg, wrapped_difference
+from tiltlog.estimation.baselines import ComplementaryConfig, complementary_filter
 from tiltlog.estimation.sweep import config_label
+from tiltlog.experiments import Experiment
 from tiltlog.kalman import (
     KalmanConfig,
+    KalmanResult,
     board_acc_angle,
     board_dt,
     board_gyro_rate,
@@ -36,17 +34,13 @@ from tiltlog.metrics.holds import Hold
 from tiltlog.metrics.noise import kalman_convergence
 from tiltlog.metrics.references import recording_holds
 from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
-from tiltlog.recording.reader import Recording, truth_columns
+from tiltlog.recording.reader import Recording
 from tiltlog.recording.session import Session
 from tiltlog.wire import units
+from tiltlog.wire.clock import boot_spans
 from tiltlog.wire.device_info import AXES, DeviceInfo
 
 FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (imufusion)
-BASELINES = ("acc", "gyro", "board")  # always computed: the study's three signals + the board
-
-
-class ReplayError(TiltlogError):
-    """A replay that cannot give what was asked of it."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -75,6 +69,7 @@ class ReplayInputs:
     session: Session
     device: DeviceInfo
     t: np.ndarray  # s, device clock since the first sample
+    device_time_ns: np.ndarray  # the same, in integer ns (monotonic across board resets)
     dt: np.ndarray  # s, the interval ending at each sample (dt[0] = 0, unused)
     acc_angle: np.ndarray  # degrees, atan2 of the configured axes
     gyro_rate: np.ndarray  # °/s, the configured axis and sign, calibrated bias removed
@@ -117,7 +112,7 @@ class BoardMatch:
 @dataclass(frozen=True)
 class TrialResult:
     path: Path
-    experiment: str
+    experiment: Experiment
     trial: int
     n_samples: int
     duration_s: float
@@ -137,20 +132,18 @@ def prepare(recording: Recording) -> ReplayInputs:
     device = recording.require_device()
     samples = recording.load_samples()
     session = Session.from_metadata(recording.session)
-    t = (samples.device_time_ns - samples.device_time_ns[0]) * 1e-9
-    dt = np.diff(t, prepend=t[0])
-    # A duplicate timestamp cannot come from the board's loop; keep the filter defined anyway.
-    dt[1:] = np.maximum(dt[1:], 1e-6)
+    t = samples.time_s
     truth_rec = recording.load_truth()
     truth = None
     if truth_rec is not None and len(truth_rec.angle_deg):
-        truth, _rate = truth_columns(samples.device_time_ns, truth_rec)
+        truth, _rate = truth_rec.aligned_to(samples.device_time_ns)
     return ReplayInputs(
         path=recording.path,
         session=session,
         device=device,
         t=t,
-        dt=dt,
+        device_time_ns=samples.device_time_ns,
+        dt=units.sample_intervals_s(samples.device_time_ns),
         acc_angle=units.acc_angle_deg(samples.raw, device),
         gyro_rate=units.tilt_rate_dps(samples.raw, device),
         gyro_xyz=units.gyro_dps(samples.raw, device),
@@ -168,29 +161,71 @@ def prepare(recording: Recording) -> ReplayInputs:
 
 def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> TrialResult:
     """Runs every estimate and the metrics; see the module docstring."""
-    session = inputs.session
-    unwrap = options.unwrap if options.unwrap is not None else session.experiment == "wheel"
-    acc = unwrap_deg(inputs.acc_angle) if unwrap else inputs.acc_angle
+    unwrap = unwraps(inputs, options)
+    estimates, labels, bias = _estimates(inputs, options, unwrap)
+    configs = options.configs if "kalman" in options.filters else ()
+    settled, warnings = _scoring_start(inputs, configs)
+    metrics = _metrics(inputs, options, estimates, bias.get(labels[0]) if labels else None,
+                       settled, unwrap)  # fmt: skip
+    axis = metrics.get("axis")
+    if axis is not None and getattr(axis, "status", "") == "mismatch":
+        warnings.append(axis.message)
+    warnings.extend(saturation_warnings(inputs))
+    t = inputs.t
+    return TrialResult(
+        path=inputs.path,
+        experiment=inputs.session.experiment,
+        trial=inputs.session.trial,
+        n_samples=len(t),
+        duration_s=float(t[-1]) if len(t) else 0.0,
+        labels=labels,
+        configs=configs,
+        metrics=metrics,
+        board_match=board_reproduction(inputs),
+        warnings=tuple(warnings),
+        settled_s=float(t[settled]) if len(t) else 0.0,
+        estimates=estimates,
+        bias=bias,
+        t=t,
+    )
+
+
+def unwraps(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> bool:
+    """Whether estimates are made continuous: as asked, else as the experiment does (the wheel
+    turns through ±180°)."""
+    return options.unwrap if options.unwrap is not None else inputs.session.experiment.unwraps
+
+
+def run_kalman(
+    inputs: ReplayInputs,
+    configs: tuple[KalmanConfig, ...],
+    *,
+    precision: str = "float64",
+    unwrap: bool = False,
+) -> KalmanResult:
+    """The Kalman configurations over a recording, one vectorised pass (replay and tune)."""
+    return kalman_filter(inputs.acc_angle, inputs.gyro_rate, inputs.dt, configs,
+                         precision=precision, unwrap_output=unwrap)  # fmt: skip
+
+
+def _estimates(
+    inputs: ReplayInputs, options: ReplayOptions, unwrap: bool
+) -> tuple[dict[str, np.ndarray], tuple[str, ...], dict[str, float]]:
+    """Every angle series by name (the baselines, then the filters asked for), the Kalman
+    labels in config order, and each Kalman label's final bias estimate."""
     board = inputs.board_angle.astype(np.float64)
     estimates = {
-        "acc": acc,
-        "gyro": gyro_integrated_angle(
-            inputs.gyro_rate, inputs.dt, initial_angle=float(inputs.acc_angle[0])
-        ),
+        "acc": unwrap_deg(inputs.acc_angle) if unwrap else inputs.acc_angle,
+        "gyro": units.gyro_angle_deg(
+            inputs.device_time_ns, inputs.boot, inputs.acc_angle, inputs.gyro_rate
+        ),  # fmt: skip
         "board": unwrap_deg(board) if unwrap else board,
     }
     labels: tuple[str, ...] = ()
     bias: dict[str, float] = {}
     configs = options.configs if "kalman" in options.filters else ()
     if configs:
-        result = kalman_filter(
-            inputs.acc_angle,
-            inputs.gyro_rate,
-            inputs.dt,
-            configs,
-            precision=options.precision,
-            unwrap_output=unwrap,
-        )
+        result = run_kalman(inputs, configs, precision=options.precision, unwrap=unwrap)
         labels = tuple(_kalman_name(c, len(configs)) for c in configs)
         for label, angle, b in zip(labels, result.angle, result.final_bias):
             estimates[label] = np.asarray(angle, dtype=np.float64)
@@ -205,40 +240,51 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
             ComplementaryConfig(alpha=options.alpha),
             unwrap_output=unwrap,
         )
-    truth = inputs.truth
-    if truth is not None and unwrap:
-        truth = unwrap_deg(truth)
+    return estimates, labels, bias
+
+
+def _scoring_start(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> tuple[int, list]:
+    """The first sample the noise figures count (after the slowest Kalman start-up), and a
+    warning when the recording is too short to leave that start-up out."""
     settled = max(
         (kalman_convergence(inputs.dt, c, n_samples=len(inputs.t)).index for c in configs),
         default=0,
     )
-    warnings: list[str] = []
-    if settled > len(inputs.t) // 2:
-        # Too short to leave the start-up out: score it all, and say so.
-        needed = float(np.sum(inputs.dt[: min(settled, len(inputs.dt))]))
-        warnings.append(
-            f"The recording ({inputs.t[-1]:.1f} s) is too short to leave out the Kalman "
-            f"filter's start-up ({needed:.1f} s); its noise figures include it. Record at least "
-            f"{2 * needed:.0f} s."
-        )
-        settled = 0
-    names = list(metric_names(session.experiment, options.metrics))
+    if settled <= len(inputs.t) // 2:
+        return settled, []
+    # Too short to leave the start-up out: score it all, and say so.
+    needed = float(np.sum(inputs.dt[: min(settled, len(inputs.dt))]))
+    return 0, [
+        f"The recording ({inputs.t[-1]:.1f} s) is too short to leave out the Kalman "
+        f"filter's start-up ({needed:.1f} s); its noise figures include it. Record at least "
+        f"{2 * needed:.0f} s."
+    ]
+
+
+def _metrics(inputs, options, estimates, kalman_bias, settled: int, unwrap: bool) -> dict:
+    """The experiment's metrics (or those asked for), and the truth where there is one."""
+    truth = inputs.truth
+    if truth is not None and unwrap:
+        truth = unwrap_deg(truth)
+    names = list(metric_names(inputs.session.experiment, options.metrics))
     if truth is not None and "truth" not in names:
         names.append("truth")
-    metric_inputs = MetricInputs(
-        t=inputs.t,
-        estimates=estimates,
-        gyro_rate=inputs.gyro_rate,
-        gyro_xyz=inputs.gyro_xyz,
-        gyro_axis=AXES[inputs.device.gyro_axis],
-        gyro_sign=inputs.device.gyro_sign,
-        settled_index=settled,
-        kalman_bias_dps=bias.get(labels[0]) if labels else None,
-        holds=inputs.holds,
-        references=inputs.references,
-        truth=truth,
+    metrics = compute_metrics(
+        names,
+        MetricInputs(
+            t=inputs.t,
+            estimates=estimates,
+            gyro_rate=inputs.gyro_rate,
+            gyro_xyz=inputs.gyro_xyz,
+            gyro_axis=AXES[inputs.device.gyro_axis],
+            gyro_sign=inputs.device.gyro_sign,
+            settled_index=settled,
+            kalman_bias_dps=kalman_bias,
+            holds=inputs.holds,
+            references=inputs.references,
+            truth=truth,
+        ),
     )
-    metrics = compute_metrics(names, metric_inputs)
     if "accuracy" in metrics and not any(
         h.error_deg is not None for holds in metrics["accuracy"].values() for h in holds
     ):
@@ -247,27 +293,7 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
             "--ref-angles 0,30,45,60 (or set reference markers with the digit keys while "
             "recording), or leave accuracy out with --metrics."
         )
-    axis = metrics.get("axis")
-    if axis is not None and getattr(axis, "status", "") == "mismatch":
-        warnings.append(axis.message)
-    warnings.extend(saturation_warnings(inputs))
-    match = board_reproduction(inputs)
-    return TrialResult(
-        path=inputs.path,
-        experiment=session.experiment,
-        trial=session.trial,
-        n_samples=len(inputs.t),
-        duration_s=float(inputs.t[-1]) if len(inputs.t) else 0.0,
-        labels=labels,
-        configs=configs,
-        metrics=metrics,
-        board_match=match,
-        warnings=tuple(warnings),
-        settled_s=float(inputs.t[settled]) if len(inputs.t) else 0.0,
-        estimates=estimates,
-        bias=bias,
-        t=inputs.t,
-    )
+    return metrics
 
 
 def _kalman_name(config: KalmanConfig, count: int) -> str:
@@ -289,13 +315,45 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
     if n < 2:
         return None
     config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias, r_measure=device.r_measure)
+    board = inputs.board_angle.astype(np.float32)
+    spans = boot_spans(inputs.boot)
+    matches = []
+    for precision, (acc, rate, dt) in _board_inputs(inputs).items():
+        replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
+        for lo, hi in spans:
+            if hi - lo < 2:
+                replayed[lo:hi] = acc[lo:hi]
+                continue
+            result = kalman_filter(
+                acc[lo:hi], rate[lo:hi], dt[lo:hi], config, precision=precision, unwrap_output=True
+            )
+            replayed[lo:hi] = result.angle[0]
+        diff = wrapped_difference(replayed, board)
+        matches.append(
+            BoardMatch(
+                precision=precision,
+                compared=n,
+                identical=int(np.count_nonzero(replayed == board)),
+                max_abs_diff_deg=float(np.max(np.abs(diff))),
+                rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
+                frames_lost=inputs.frames_lost,
+            )
+        )
+    return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))
+
+
+def _board_inputs(inputs: ReplayInputs) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The board filter's inputs (acc angle, rate, dt) as an RP2040 computes them (float32) and
+    as the simulator's CPython does (float64), from the raw counts and the board's own ticks."""
+    device = inputs.device
     raw = inputs.raw
+    # dt as the board's loop takes it: ticks_diff of its own µs clock, not the host's unwrap
     t_us = inputs.t_us.astype(np.int64)
     period = device.ticks_period
     dt_us = np.diff(t_us, prepend=t_us[0]) % period
     dt_us[dt_us > period // 2] -= period
     dt_us = np.maximum(dt_us, 1)
-    inputs_by_precision = {
+    return {
         "float32": (
             board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis]),
             board_gyro_rate(
@@ -309,32 +367,6 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
         # the firmware's own formulas in Python floats: units.py follows them exactly
         "float64": (inputs.acc_angle, inputs.gyro_rate, dt_us / 1e6),
     }
-    board = inputs.board_angle.astype(np.float32)
-    starts = np.flatnonzero(np.diff(inputs.boot, prepend=inputs.boot[0] - 1))
-    ends = np.append(starts[1:], n)
-    matches = []
-    for precision, (acc, rate, dt) in inputs_by_precision.items():
-        replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
-        for lo, hi in zip(starts, ends):
-            if hi - lo < 2:
-                replayed[lo:hi] = acc[lo:hi]
-                continue
-            result = kalman_filter(
-                acc[lo:hi], rate[lo:hi], dt[lo:hi], config, precision=precision, unwrap_output=True
-            )
-            replayed[lo:hi] = result.angle[0]
-        diff = (replayed.astype(np.float64) - board.astype(np.float64) + 180.0) % 360.0 - 180.0
-        matches.append(
-            BoardMatch(
-                precision=precision,
-                compared=n,
-                identical=int(np.count_nonzero(replayed == board)),
-                max_abs_diff_deg=float(np.max(np.abs(diff))),
-                rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
-                frames_lost=inputs.frames_lost,
-            )
-        )
-    return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))
 
 
 def saturation_warnings(inputs: ReplayInputs) -> list[str]:

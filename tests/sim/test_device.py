@@ -10,8 +10,9 @@ import pytest
 
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.sim import static_acc_angle_std_deg
-from tiltlog.sim.device import SimulatedDevice, pack_truth_frames
+from tiltlog.sim.device import SimulatedDevice
 from tiltlog.sim.url import parse_sim_url
+from tiltlog.wire.columns import pack_truth_frames
 from tiltlog.wire.decoder import Ack, Hello, Status
 
 from .streaming import Capture, acc_angle_deg, capture, open_sim
@@ -201,4 +202,4 @@ def test_ticks_can_start_near_the_wrap():
     t_us = cap.column("t_us")
     assert t_us[0] > start and t_us[-1] < t_us[0]  # it wrapped
     assert np.all(np.diff(cap.column("time_ns")) > 0)
-    assert cap.stats.resets == 0 and cap.stats.seq_gaps == 0
+    assert cap.stats.resets == 0 and cap.stats.sequence_gaps == 0

@@ -3,12 +3,12 @@ import struct
 import numpy as np
 import pytest
 
+from tiltlog.estimation.angles import wrap_deg
 from tiltlog.sim import (
     EioSchedule,
     build_hardware,
     make_scenario,
     static_acc_angle_std_deg,
-    wrap_deg,
 )
 from tiltlog.sim.sensor_model import ChipConfig, SensorParams
 

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import serial
 
+from tiltlog.errors import FaultSpecError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.sim.device import READ_DISCONNECTED, WRITE_DISCONNECTED
-from tiltlog.sim.faults import FaultPlan, FaultSpecError, parse_faults
+from tiltlog.sim.faults import FaultPlan, parse_faults
 from tiltlog.wire.decoder import Hello, Log, Reset, Status
 
 from .streaming import Capture, capture, open_sim
@@ -22,8 +23,8 @@ def run(url: str, seconds: float) -> Capture:
 def assert_link_counts_match(cap: Capture) -> None:
     st, fc = cap.stats, cap.port.fault_counts
     damaged = fc.bit_errors + fc.dropped_bytes
-    assert st.crc_failures == damaged
-    assert st.seq_gaps == damaged + fc.stalls_with_loss
+    assert st.crc_errors == damaged
+    assert st.sequence_gaps == damaged + fc.stalls_with_loss
     assert st.frames_lost == damaged + fc.stall_frames
     assert st.bytes_discarded == fc.garbage_bytes + fc.damaged_bytes
     assert st.lines_discarded == fc.garbage_runs + damaged
@@ -83,7 +84,7 @@ def test_a_stall_is_a_sequence_gap_and_dropped_samples_on_the_board():
     assert fc.stall_samples == 100  # 0.5 s at 200 Hz
     assert fc.stall_frames == 101  # and the STATUS due 2 s after streaming began (0.38 s)
     assert_link_counts_match(cap)
-    assert cap.stats.seq_gaps == 1 and cap.stats.frames_lost == 101
+    assert cap.stats.sequence_gaps == 1 and cap.stats.frames_lost == 101
     # The board counted them itself: its next STATUS says so.
     assert cap.of(Status)[-1].dropped == 100
     t = cap.column("t_us") * 1e-6
@@ -124,7 +125,7 @@ def test_a_pulled_cable_fails_like_pyserials_posix_port():
     # Everything sent before the pull arrived whole.
     t = cap.column("t_us") * 1e-6
     assert t[-1] == pytest.approx(1.5, abs=0.01)
-    assert cap.stats.seq_gaps == cap.stats.crc_failures == 0
+    assert cap.stats.sequence_gaps == cap.stats.crc_errors == 0
 
 
 def test_i2c_eio_costs_samples_not_sequence_numbers():
@@ -133,7 +134,7 @@ def test_i2c_eio_costs_samples_not_sequence_numbers():
     assert 60 <= eio <= 80  # 70 ms of failing transfers at 1 kHz
     status = cap.of(Status)[-1]
     assert status.i2c_errors == status.dropped == eio
-    assert cap.stats.seq_gaps == 0  # no SAMPLE was sent for a failed read: no seq was used
+    assert cap.stats.sequence_gaps == 0  # no SAMPLE was sent for a failed read: no seq was used
     t_us = cap.column("t_us").astype(np.int64)
     missing = int(np.sum(np.round(np.diff(t_us) / 1000) - 1))
     assert missing == eio
@@ -149,7 +150,7 @@ def test_random_eio_bursts_are_counted_by_the_bus():
     assert fw.i2c_errors == eio
     t_us = cap.column("t_us").astype(np.int64)
     assert fw.dropped == int(np.sum(np.round(np.diff(t_us) / 1000) - 1))
-    assert cap.stats.seq_gaps == 0
+    assert cap.stats.sequence_gaps == 0
 
 
 def test_everything_at_once_is_still_counted_exactly():

@@ -1,13 +1,12 @@
 import numpy as np
 import pytest
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ScenarioError, TiltlogError
+from tiltlog.estimation.angles import wrap_deg
 from tiltlog.sim.scenarios import (
     SCENARIO_NAMES,
-    ScenarioError,
     make_scenario,
     scenario_options,
-    wrap_deg,
 )
 
 

@@ -8,9 +8,10 @@ import time
 import pytest
 import serial
 
+from tiltlog.errors import PortError, SimUrlError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.recording.ports import PortError, open_port
-from tiltlog.sim.url import SimUrlError, parse_sim_url
+from tiltlog.recording.ports import open_port
+from tiltlog.sim.url import parse_sim_url
 
 from .streaming import Capture, open_sim
 

@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from tiltlog.errors import TiltlogError
+from tiltlog.experiments import Experiment
 
 app = typer.Typer(
     name="tiltlog",
@@ -27,9 +28,24 @@ firmware_app = typer.Typer(help="Put the tiltlog firmware on a board.", no_args_
 app.add_typer(firmware_app, name="firmware")
 
 
-def _fail(message: str, code: int = 1) -> None:
-    typer.echo(f"tiltlog: {message}", err=True)
-    raise typer.Exit(code)
+def _print_version(value: bool) -> None:
+    if value:
+        from tiltlog import __version__
+
+        typer.echo(f"tiltlog {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Record, replay and analyse MPU6050 tilt experiments (MicroPython on an RP2040)."""
 
 
 # ---- record ----
@@ -59,8 +75,8 @@ def record(
         int | None, typer.Option(help="Ask the board for this sample rate, Hz.")
     ] = None,
     experiment: Annotated[
-        str, typer.Option(help="static, long, angles, steps, wheel or free.")
-    ] = "free",
+        Experiment, typer.Option(help="The study's experiment this recording is a trial of.")
+    ] = Experiment.FREE,
     trial: Annotated[int, typer.Option(help="Trial number, stored in the session metadata.")] = 1,
     note: Annotated[str, typer.Option(help="Free text stored with the session.")] = "",
     ref_angles: Annotated[
@@ -201,7 +217,6 @@ def replay(
         ReplayRequest(
             files=tuple(files),
             options=options,
-            as_json=json_out,
             mcap_out=output,
             csv_out=csv,
             force=force,

@@ -12,13 +12,13 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ConfigError, OutputError
+from tiltlog.experiments import Experiment
 from tiltlog.outputs.progress import progress
-from tiltlog.outputs.report import STUDY_NOISE, format_results
+from tiltlog.outputs.report import format_results
 from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
 
-EXPERIMENTS = ("static", "long", "angles", "steps", "wheel")  # the study's Exp 1 … 5
 DEFAULT_FOLDER = Path("tiltlog-demo")
 
 
@@ -48,11 +48,12 @@ def study_comparison(results: tuple[TrialResult, ...]) -> str:
         "The study's noise figures (std, degrees, mean of 3 trials) beside tiltlog's simulation:",
         f"  {'':<32}{'acc':>8}{'gyro':>8}{'kalman':>8}",
     ]
-    for experiment, title in (("static", "Exp 1 static, short"), ("long", "Exp 2 static, long")):
+    for experiment in Experiment.study():
+        study = experiment.study_noise_deg
         trials = [r for r in results if r.experiment == experiment]
-        if not trials:
+        if not trials or not study:
             continue
-        study = STUDY_NOISE[experiment]
+        title = experiment.title.replace("Experiment", "Exp").replace(" —", "")
         rows.append(
             f"  {title + ' (study)':<32}"
             + "".join(f"{study[k]:8.3f}" for k in ("acc", "gyro", "kalman"))
@@ -77,10 +78,10 @@ def run_demo(
     from tiltlog.outputs.replay_mcap import write_replay_mcap
 
     if trials < 1:
-        raise TiltlogError(f"--trials must be 1 or more, not {trials}.")
+        raise ConfigError(f"--trials must be 1 or more, not {trials}.")
     folder = Path(folder)
     if folder.exists() and any(folder.iterdir()) and not force:
-        raise TiltlogError(
+        raise OutputError(
             f"{folder} already holds files; choose another folder or add --force to "
             "overwrite the demo's files there."
         )
@@ -88,14 +89,14 @@ def run_demo(
     show = sys.stderr.isatty() if show_progress is None else show_progress
     results = []
     with progress(
-        "demo: simulate, record, replay", total=len(EXPERIMENTS) * trials, enabled=show
+        "demo: simulate, record, replay", total=len(Experiment.study()) * trials, enabled=show
     ) as step:
-        for experiment in EXPERIMENTS:
+        for experiment in Experiment.study():
             for trial in range(1, trials + 1):
                 path = folder / f"{experiment}-trial{trial}.mcap"
                 # A different seed per trial, as three real trials differ.
                 simulate_to_file(
-                    experiment,
+                    experiment.value,
                     path,
                     options={"seed": str(trial)},
                     force=True,
@@ -107,6 +108,6 @@ def run_demo(
     csv = folder / "static-trial1.csv"
     export_csv(folder / "static-trial1.mcap", csv, options=ExportOptions(force=True))
     replayed = folder / "wheel-trial1-replay.mcap"
-    wheel = next(r for r in results if r.experiment == "wheel" and r.trial == 1)
-    write_replay_mcap(open_recording(folder / "wheel-trial1.mcap"), wheel, replayed)
+    wheel = next(r for r in results if r.experiment == Experiment.WHEEL and r.trial == 1)
+    write_replay_mcap(open_recording(folder / "wheel-trial1.mcap"), wheel, replayed, force=True)
     return DemoResult(folder, tuple(results), csv, replayed)

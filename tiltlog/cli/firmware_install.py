@@ -16,17 +16,13 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import FirmwareInstallError
 from tiltlog.firmware import firmware_dir
 
 # What the board needs, in the order it is copied; main.py last, so a board reset half-way
 # never starts a main.py whose modules are missing.
 FIRMWARE_FILES = ("binary_protocol.py", "config.py", "mpu6050.py", "kalman.py", "main.py")
 MPREMOTE_HINT = "pip install mpremote"
-
-
-class FirmwareInstallError(TiltlogError):
-    """mpremote is missing or failed, or the firmware files are not where they should be."""
 
 
 def find_mpremote() -> list[str]:

@@ -6,18 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 from urllib.parse import urlencode
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ConfigError
+from tiltlog.experiments import Experiment
 from tiltlog.record import RecordOptions, RecordResult, record_session
-
-# The study's experiment each scenario reproduces (a user's angle file is a free recording).
-EXPERIMENT_OF = {
-    "static": "static",
-    "long": "long",
-    "angles": "angles",
-    "steps": "steps",
-    "wheel": "wheel",
-    "file": "free",
-}
+from tiltlog.sim.scenarios import SCENARIO_NAMES
 
 
 def parse_scenario_args(args: list[str]) -> dict[str, str]:
@@ -27,14 +19,14 @@ def parse_scenario_args(args: list[str]) -> dict[str, str]:
     while i < len(args):
         arg = args[i]
         if not arg.startswith("--") or len(arg) == 2:
-            raise TiltlogError(
+            raise ConfigError(
                 f"Unexpected argument {arg!r}; scenario options go as --name value, "
                 "e.g. --rpm 30 --seed 2."
             )
         name, _, value = arg[2:].partition("=")
         if not _:
             if i + 1 >= len(args):
-                raise TiltlogError(f"Option --{name} needs a value, e.g. --{name} 2.")
+                raise ConfigError(f"Option --{name} needs a value, e.g. --{name} 2.")
             value = args[i + 1]
             i += 1
         options[name.replace("-", "_")] = value
@@ -48,14 +40,15 @@ def scenario_url(scenario: str, options: dict[str, str], *, speed: str = "max") 
 
 
 def scenario_session_facts(scenario: str, options: dict[str, str]):
-    """(duration_s, reference angles) the scenario knows; refuses bad options."""
+    """(duration_s, reference angles, the study's experiment it reproduces) of the scenario;
+    refuses bad options. A user's angle file is a free recording."""
     from tiltlog.sim.url import parse_sim_url
 
     sim = parse_sim_url(scenario_url(scenario, options))
     from tiltlog.sim.scenarios import make_scenario
 
     scen = make_scenario(sim.scenario, dict(sim.scenario_options))
-    return scen.duration_s, tuple(scen.reference_angles_deg)
+    return scen.duration_s, tuple(scen.reference_angles_deg), Experiment.numbered(scen.experiment)
 
 
 def simulate_to_file(
@@ -69,17 +62,17 @@ def simulate_to_file(
 ) -> RecordResult:
     """Records the whole scenario from the simulated device into `output`."""
     options = dict(options or {})
-    if scenario not in EXPERIMENT_OF:
-        raise TiltlogError(
-            f"Unknown scenario {scenario!r}; choose one of {', '.join(EXPERIMENT_OF)}."
+    if scenario not in SCENARIO_NAMES:
+        raise ConfigError(
+            f"Unknown scenario {scenario!r}; choose one of {', '.join(SCENARIO_NAMES)}."
         )
-    duration, references = scenario_session_facts(scenario, options)
+    duration, references, experiment = scenario_session_facts(scenario, options)
     return record_session(
         RecordOptions(
             port=scenario_url(scenario, options),
             output=output,
             duration_s=duration,
-            experiment=EXPERIMENT_OF[scenario],
+            experiment=experiment,
             trial=trial,
             note=note,
             ref_angles=references,

@@ -22,8 +22,3 @@ def unwrap_deg(angle: np.ndarray) -> np.ndarray:
 def wrapped_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a − b as the shortest signed angle, in [-180, 180)."""
     return wrap_deg(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
-
-
-def wrapped_gradient(angle: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """d(angle)/dt in °/s, taking each step the short way round so ±180° is no jump."""
-    return np.gradient(unwrap_deg(angle), np.asarray(t, dtype=float))

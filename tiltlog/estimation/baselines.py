@@ -1,4 +1,6 @@
-"""Baseline angle estimates the Kalman filter is judged against, and full roll/pitch orientation.
+"""Filters the Kalman filter is judged against: a complementary filter, and full roll/pitch
+orientation from an AHRS. (The study's two raw estimates, the accelerometer angle and the
+integrated gyro angle, are made from the raw counts in tiltlog.wire.units, for the recorder too.)
 
 Conventions shared with tiltlog.kalman: angles in degrees, rates in °/s, ``dt[i]`` is the
 device-clock interval ending at sample i (``dt[0]`` is ignored), and every estimate starts at the
@@ -11,34 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
-from tiltlog.estimation.angles import unwrap_deg, wrap_deg
-
-
-def accelerometer_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:
-    """Tilt from gravity, atan2(a_num, a_den) in degrees, in [-180, 180] (study eq. 1)."""
-    return np.degrees(np.arctan2(np.asarray(a_num, dtype=float), np.asarray(a_den, dtype=float)))
-
-
-def gyro_integrated_angle(
-    gyro_rate: np.ndarray,
-    dt: np.ndarray | float,
-    *,
-    initial_angle: float,
-    bias_dps: float = 0.0,
-    wrap_output: bool = False,
-) -> np.ndarray:
-    """Rate integration (study eq. 2): angle[i] = angle[i-1] + (rate[i] − bias) · dt[i].
-
-    Pass ``bias_dps`` to remove a calibrated gyro offset from raw rates; leave it at 0 for rates
-    that are already corrected (or to show what the uncorrected gyro does). The result is
-    continuous (it may pass ±180°) unless ``wrap_output``.
-    """
-    rate = np.asarray(gyro_rate, dtype=float)
-    steps = _steps(dt, rate.shape)
-    increments = (rate[1:] - bias_dps) * steps[1:]
-    angle = np.concatenate(([float(initial_angle)], float(initial_angle) + np.cumsum(increments)))
-    return wrap_deg(angle) if wrap_output else angle
+from tiltlog.errors import ConfigError, DataError
+from tiltlog.estimation.angles import unwrap_deg
+from tiltlog.kalman import filter_inputs, time_steps
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,13 +42,7 @@ def complementary_filter(
 ) -> np.ndarray:
     """angle = alpha·(angle + (rate − bias)·dt) + (1 − alpha)·acc, taking the acc correction the
     short way round so a rotation through ±180° does not pull the estimate across the circle."""
-    acc = np.asarray(acc_angle, dtype=float)
-    rate = np.asarray(gyro_rate, dtype=float)
-    if acc.ndim != 1 or acc.shape != rate.shape or acc.size == 0:
-        raise TiltlogError(
-            "The accelerometer angle and gyro rate must be non-empty 1-D series of one length."
-        )
-    steps = _steps(dt, acc.shape)
+    acc, rate, steps = filter_inputs(acc_angle, gyro_rate, dt, np.float64)
     out = np.empty_like(acc)
     _complementary_loop()(acc, rate - config.bias_dps, steps, 1.0 - config.alpha, out)
     return unwrap_deg(out) if unwrap_output else out
@@ -138,14 +109,14 @@ def orientation(
     try:
         import imufusion
     except ImportError as err:
-        raise TiltlogError(
+        raise ConfigError(
             "Full orientation needs the imufusion package; install it with pip install imufusion."
         ) from err
     gyro = np.ascontiguousarray(gyro_xyz, dtype=float)
     acc = np.ascontiguousarray(acc_xyz, dtype=float)
     if gyro.ndim != 2 or gyro.shape[1] != 3 or gyro.shape != acc.shape or gyro.shape[0] == 0:
-        raise TiltlogError("Gyro and accelerometer must both be (n, 3) arrays of one length.")
-    steps = _steps(dt, gyro.shape[:1])
+        raise DataError("Gyro and accelerometer must both be (n, 3) arrays of one length.")
+    steps = time_steps(dt, gyro.shape[0])
     nominal_dt = float(np.median(steps[1:])) if len(steps) > 1 else 0.01
     ahrs = imufusion.Ahrs()
     ahrs.set_settings(
@@ -168,10 +139,3 @@ def orientation(
         roll[i], pitch[i], _ = imufusion.quaternion_to_euler(ahrs.get_quaternion())
         ignored[i] = ahrs.get_internal_states().accelerometer_ignored
     return Orientation(roll=roll, pitch=pitch, accelerometer_ignored=ignored)
-
-
-def _steps(dt: np.ndarray | float, shape: tuple[int, ...]) -> np.ndarray:
-    steps = np.broadcast_to(np.asarray(dt, dtype=float), shape)
-    if not np.all(np.isfinite(steps[1:]) & (steps[1:] > 0)):
-        raise TiltlogError("Every time step dt after the first must be a positive finite number.")
-    return steps

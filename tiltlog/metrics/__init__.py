@@ -6,7 +6,6 @@ from tiltlog.metrics.holds import Hold, HoldAccuracy, HoldDetection, detect_hold
 from tiltlog.metrics.noise import Convergence, NoiseStats, kalman_convergence, noise_stats
 from tiltlog.metrics.periodic import PeriodicFit, periodic_fit
 from tiltlog.metrics.registry import (
-    EXPERIMENT_METRICS,
     METRICS,
     Metric,
     MetricInputs,
@@ -18,7 +17,6 @@ from tiltlog.metrics.steps import SETTLING_BAND_DEG, StepResponse, step_response
 from tiltlog.metrics.truth import TruthComparison, against_truth
 
 __all__ = [
-    "EXPERIMENT_METRICS",
     "METRICS",
     "SETTLING_BAND_DEG",
     "Convergence",

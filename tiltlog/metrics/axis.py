@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.errors import ConfigError, DataError
 from tiltlog.estimation.angles import unwrap_deg
 
 AXES = ("x", "y", "z")
@@ -61,24 +61,20 @@ def check_gyro_axis(
             f"The gyro axis must be one of x, y, z with sign +1 or -1, not "
             f"{configured_axis!r} and {configured_sign!r}."
         )
-    gyro = np.asarray(gyro_xyz, dtype=float)
-    acc = np.asarray(acc_angle, dtype=float)
-    times = np.asarray(t, dtype=float)
-    if gyro.ndim != 2 or gyro.shape[1] != 3 or not (len(gyro) == len(acc) == len(times)):
-        raise TiltlogError("The axis check needs (n, 3) gyro rates, n acc angles and n times.")
-    if len(times) < 3 or np.any(np.diff(times) <= 0):
-        raise TiltlogError("The axis check needs at least 3 samples with increasing times.")
+    configured = _name(configured_axis, configured_sign)
 
-    window = max(1, int(round(options.smoothing_s / float(np.median(np.diff(times))))))
-    acc_rate = _smooth(np.gradient(unwrap_deg(acc), times), window)
-    gyro_rates = [_smooth(gyro[:, k], window) for k in range(3)]
+    def verdict(status: Status, message: str, scores, best: str | None = None) -> AxisCheck:
+        return AxisCheck(
+            scores=scores,
+            best_axis=best[1] if best else None,
+            best_sign=(1 if best[0] == "+" else -1) if best else None,
+            configured_axis=configured_axis,
+            configured_sign=configured_sign,
+            status=status,
+            message=message,
+        )
 
-    def verdict(status: Status, message: str, scores, best_axis=None, best_sign=None):
-        return AxisCheck(scores=scores, best_axis=best_axis, best_sign=best_sign,
-                         configured_axis=configured_axis, configured_sign=configured_sign,
-                         status=status, message=message)  # fmt: skip
-
-    motion_rms = float(np.sqrt(np.mean(acc_rate**2)))
+    motion_rms, scores = axis_scores(gyro_xyz, acc_angle, t, options)
     if motion_rms < options.min_motion_dps:
         return verdict(
             "inconclusive",
@@ -86,15 +82,7 @@ def check_gyro_axis(
             f"{motion_rms:.2f} °/s), so no gyro axis can be matched against it.",
             {},
         )
-    mean_square = motion_rms**2
-    scores = {
-        _name(axis, sign): 1.0 - float(np.mean((acc_rate - sign * rate) ** 2)) / mean_square
-        for axis, rate in zip(AXES, gyro_rates)
-        for sign in (1, -1)
-    }
     best = max(scores, key=scores.__getitem__)
-    best_axis, best_sign = best[1], (1 if best[0] == "+" else -1)
-    configured = _name(configured_axis, configured_sign)
     if not scores[best] >= options.min_score:
         return verdict(
             "inconclusive",
@@ -107,15 +95,44 @@ def check_gyro_axis(
             "ok",
             f"The configured gyro axis {configured} matches the accelerometer angle "
             f"(score {scores[best]:.2f}).",
-            scores, best_axis, best_sign,
-        )  # fmt: skip
+            scores,
+            best,
+        )
     return verdict(
         "mismatch",
         f"The configured gyro axis {configured} does not match the accelerometer angle "
         f"(score {scores[configured]:.2f}); {best} does (score {scores[best]:.2f}), so "
         f"integrate that axis instead.",
-        scores, best_axis, best_sign,
-    )  # fmt: skip
+        scores,
+        best,
+    )
+
+
+def axis_scores(
+    gyro_xyz: np.ndarray, acc_angle: np.ndarray, t: np.ndarray, options: AxisCheckOptions
+) -> tuple[float, dict[str, float]]:
+    """(RMS of the smoothed acc-derived rate, °/s; the score of each axis and sign, "+x" …),
+    the scores empty when there is too little motion to score (see the module docstring)."""
+    gyro = np.asarray(gyro_xyz, dtype=float)
+    acc = np.asarray(acc_angle, dtype=float)
+    times = np.asarray(t, dtype=float)
+    if gyro.ndim != 2 or gyro.shape[1] != 3 or not (len(gyro) == len(acc) == len(times)):
+        raise DataError("The axis check needs (n, 3) gyro rates, n acc angles and n times.")
+    if len(times) < 3 or np.any(np.diff(times) <= 0):
+        raise DataError("The axis check needs at least 3 samples with increasing times.")
+    window = max(1, int(round(options.smoothing_s / float(np.median(np.diff(times))))))
+    acc_rate = _smooth(np.gradient(unwrap_deg(acc), times), window)
+    motion_rms = float(np.sqrt(np.mean(acc_rate**2)))
+    if motion_rms < options.min_motion_dps:
+        return motion_rms, {}
+    mean_square = motion_rms**2
+    gyro_rates = [_smooth(gyro[:, k], window) for k in range(3)]
+    scores = {
+        _name(axis, sign): 1.0 - float(np.mean((acc_rate - sign * rate) ** 2)) / mean_square
+        for axis, rate in zip(AXES, gyro_rates)
+        for sign in (1, -1)
+    }
+    return motion_rms, scores
 
 
 def _name(axis: str, sign: int) -> str:

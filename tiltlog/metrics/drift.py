@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg
 
 
@@ -32,7 +32,7 @@ def drift_stats(
     times = np.asarray(t, dtype=float)
     angle = unwrap_deg(np.asarray(gyro_angle, dtype=float))
     if times.shape != angle.shape or times.size < 3:
-        raise TiltlogError("Drift needs times and angles of one length, at least 3 samples.")
+        raise DataError("Drift needs times and angles of one length, at least 3 samples.")
     minutes = (times - times[0]) / 60.0
     slope, intercept = np.polyfit(minutes, angle, 1)
     residual = angle - (slope * minutes + intercept)

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg, wrap_deg
 from tiltlog.metrics.noise import tukey_inliers
 
@@ -52,7 +52,7 @@ def hold_accuracy(
     for hold in holds:
         inside = values[(times >= hold.start_s) & (times <= hold.end_s)]
         if inside.size < 2:
-            raise TiltlogError(
+            raise DataError(
                 f"The hold from {hold.start_s:g} s to {hold.end_s:g} s holds fewer than 2 samples."
             )
         if exclude_outliers:
@@ -80,7 +80,7 @@ def detect_holds(
     rate = np.asarray(gyro_rate, dtype=float)
     acc = unwrap_deg(np.asarray(acc_angle, dtype=float))
     if not (times.shape == rate.shape == acc.shape) or times.size < 3:
-        raise TiltlogError("Hold detection needs times, gyro rates and acc angles of one length.")
+        raise DataError("Hold detection needs times, gyro rates and acc angles of one length.")
     step = float(np.median(np.diff(times)))
     window = max(3, int(round(options.window_s / step)) | 1)  # odd, so it is centred
     quiet = _moving_mean(np.abs(rate), window) < options.gyro_quiet_dps

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.kalman import KalmanConfig, kalman_filter
 
@@ -55,7 +55,7 @@ def noise_stats(angle: np.ndarray, *, start_index: int = 0) -> NoiseStats:
     """Noise of ``angle[start_index:]`` in degrees (unwrapped, so a hold at ±180° is one level)."""
     values = unwrap_deg(np.asarray(angle, dtype=float))[start_index:]
     if values.size < 4:
-        raise TiltlogError(
+        raise DataError(
             f"Noise needs at least 4 samples after the start index, but only {values.size} remain."
         )
     inliers = values[tukey_inliers(values)]
@@ -82,7 +82,7 @@ def kalman_convergence(
     steps = np.asarray(dt, dtype=float)
     if steps.ndim == 0:
         if n_samples is None:
-            raise TiltlogError("A scalar dt needs n_samples to say how long the recording is.")
+            raise DataError("A scalar dt needs n_samples to say how long the recording is.")
         steps = np.full(n_samples, float(steps))
     zeros = np.zeros(steps.size)
     gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]

@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg
 
 
@@ -38,7 +38,7 @@ def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
     times = np.asarray(t, dtype=float)
     values = unwrap_deg(np.asarray(angle, dtype=float))
     if times.shape != values.shape or times.size < 16:
-        raise TiltlogError("A periodic fit needs at least 16 samples with one time each.")
+        raise DataError("A periodic fit needs at least 16 samples with one time each.")
     smoothness = float(np.sqrt(np.mean(np.diff(values, 2) ** 2)))
     rel = times - times[0]
     if abs(values[-1] - values[0]) > 360.0:

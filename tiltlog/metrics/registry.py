@@ -1,5 +1,6 @@
-"""Metric names (what ``--metrics`` accepts), the default set per experiment type, and one
-calling convention so the replay engine can run any of them over the same inputs."""
+"""Metric names (what ``--metrics`` accepts) and one calling convention so the replay engine can
+run any of them over the same inputs. Each experiment's default set is part of its definition
+(tiltlog.experiments)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.errors import ConfigError, DataError
+from tiltlog.experiments import Experiment
 from tiltlog.metrics.axis import check_gyro_axis
 from tiltlog.metrics.drift import drift_stats
 from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy
@@ -52,7 +54,7 @@ def _per_estimate(function: Callable[[np.ndarray], object]):
 def _need(inputs: MetricInputs, metric: str, **parts) -> None:
     missing = [name for name, value in parts.items() if value is None]
     if missing:
-        raise TiltlogError(f"The {metric} metric needs {' and '.join(missing)}, which is missing.")
+        raise DataError(f"The {metric} metric needs {' and '.join(missing)}, which is missing.")
 
 
 def _acc(inputs: MetricInputs, metric: str) -> np.ndarray:
@@ -122,26 +124,10 @@ METRICS: Mapping[str, Metric] = MappingProxyType({
     )
 })  # fmt: skip
 
-EXPERIMENT_METRICS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "static": ("noise",),  # Exp 1
-    "long": ("noise", "drift"),  # Exp 2
-    # Exp 3: noise over the whole series would mix in the moves; each hold's std (noise while
-    # holding) is part of the accuracy result.
-    "angles": ("accuracy",),
-    "steps": ("steps", "accuracy"),  # Exp 4
-    "wheel": ("periodic", "axis"),  # Exp 5
-    "free": ("axis",),
-})  # fmt: skip
 
-
-def metric_names(experiment: str, requested: Sequence[str] | None = None) -> tuple[str, ...]:
+def metric_names(experiment: Experiment, requested: Sequence[str] | None = None) -> tuple[str, ...]:
     """The experiment's default metrics, or the requested ones, checked against the registry."""
-    if experiment not in EXPERIMENT_METRICS:
-        raise ConfigError(
-            f"Unknown experiment type {experiment!r}; choose one of "
-            f"{', '.join(EXPERIMENT_METRICS)}."
-        )
-    names = tuple(requested) if requested else EXPERIMENT_METRICS[experiment]
+    names = tuple(requested) if requested else experiment.default_metrics
     unknown = [name for name in names if name not in METRICS]
     if unknown:
         raise ConfigError(

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.metrics.holds import Hold
 
@@ -48,7 +48,7 @@ def step_response(
     initial, final = _levels(times, values, before, after)
     span = final - initial
     if abs(span) < 2 * band_deg:
-        raise TiltlogError(
+        raise DataError(
             f"The step at {before.end_s:g} s is only {span:.2f}°, too small to measure a response."
         )
     window = (times >= before.end_s) & (times <= after.end_s)
@@ -95,7 +95,7 @@ def step_responses(
         try:
             responses.append(step_response(t, angle, before=before, after=after,
                                            reference=reference, band_deg=band_deg))  # fmt: skip
-        except TiltlogError:
+        except DataError:
             continue  # two holds at the same angle: no step between them
     return tuple(responses)
 
@@ -105,7 +105,7 @@ def _levels(times, values, before: Hold, after: Hold) -> tuple[float, float]:
     settled_from = after.start_s + 0.5 * (after.end_s - after.start_s)
     last = values[(times >= settled_from) & (times <= after.end_s)]
     if first.size == 0 or last.size == 0:
-        raise TiltlogError("A step needs samples in both the hold before and the hold after.")
+        raise DataError("A step needs samples in both the hold before and the hold after.")
     return float(np.mean(first)), float(np.mean(last))
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg, wrapped_difference
 
 
@@ -25,7 +25,7 @@ def against_truth(
     times = np.asarray(t, dtype=float)
     est, true = np.asarray(estimate, dtype=float), np.asarray(truth, dtype=float)
     if not (times.shape == est.shape == true.shape) or times.size < 3:
-        raise TiltlogError("Truth comparison needs times, estimate and truth of one length.")
+        raise DataError("Truth comparison needs times, estimate and truth of one length.")
     error = wrapped_difference(est, true)
     step = float(np.median(np.diff(times)))
     return TruthComparison(

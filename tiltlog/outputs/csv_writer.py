@@ -15,14 +15,14 @@ bytes are dropped in one pass, and a chunk of rows is written at a time.
 
 from __future__ import annotations
 
-import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import OutputError
+from tiltlog.files import atomic_output, check_output_path
 
 DEFAULT_DECIMALS = 9
 # A float64 holds 15 significant decimal digits exactly; a column never prints more than that.
@@ -34,39 +34,22 @@ _PAD = 0  # matrix byte meaning "no character here"; dropped before writing
 _COMMA, _NEWLINE, _DOT, _MINUS, _ZERO = (ord(c) for c in ",\n.-0")
 
 
-class OutputError(TiltlogError):
-    """An output file that cannot or must not be written."""
-
-
-def check_output_path(path: Path | str, *, force: bool = False) -> Path:
-    """The output file, if it can be written: its folder exists, and it is new unless force."""
-    path = Path(path)
-    if path.is_dir():
-        raise OutputError(f"{path} is a folder; give a file name such as {path / 'export.csv'}.")
-    parent = path.parent
-    if not parent.is_dir():
-        raise OutputError(
-            f"The output folder {parent} does not exist; create it first or choose another path."
-        )
-    if path.exists() and not force:
-        raise OutputError(f"{path} already exists; pass --force to overwrite it.")
-    return path
-
-
 def write_series_csv(
     path: Path | str,
     columns: Mapping[str, np.ndarray],
     *,
     decimals: Mapping[str, int] | None = None,
     force: bool = False,
+    inputs: Sequence[Path | str] = (),
 ) -> int:
     """Writes equally long columns (name → array) as one CSV table; returns the row count.
 
     Integer arrays are written as integers; float arrays with ``decimals[name]`` decimals
     (default DEFAULT_DECIMALS), NaN as NA; object arrays as quoted text, None/NaN as NA.
     The file appears complete or not at all: it is written beside the target and renamed.
+    ``inputs`` are the files the columns came from: the output may not be one of them.
     """
-    path = check_output_path(path, force=force)
+    path = check_output_path(path, force=force, inputs=inputs)
     names = list(columns)
     _check_names(names)
     arrays = [np.asarray(columns[name]) for name in names]
@@ -79,20 +62,11 @@ def write_series_csv(
         _ColumnFormat.for_array(a, (decimals or {}).get(n, DEFAULT_DECIMALS))
         for n, a in zip(names, arrays, strict=True)
     ]
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with tmp.open("wb") as f:
-            f.write((",".join(names) + "\n").encode())
-            for lo in range(0, rows, CHUNK_ROWS):
-                hi = min(lo + CHUNK_ROWS, rows)
-                f.write(format_rows([a[lo:hi] for a in arrays], formats))
-        if path.exists() and not force:  # created by someone else while we wrote
-            raise OutputError(f"{path} already exists; pass --force to overwrite it.")
-        os.replace(tmp, path)
-    except OSError as err:
-        raise OutputError(f"{path} cannot be written: {err.strerror or err}.") from err
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_output(path, force=force) as f:
+        f.write((",".join(names) + "\n").encode())
+        for lo in range(0, rows, CHUNK_ROWS):
+            hi = min(lo + CHUNK_ROWS, rows)
+            f.write(format_rows([a[lo:hi] for a in arrays], formats))
     return rows
 
 

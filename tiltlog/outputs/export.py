@@ -1,11 +1,10 @@
 """`tiltlog export FILE --csv OUT`: a recording as one table, one row per sample, for R.
 
 Every value is derived from the lossless `/imu/frames` samples (the raw counts and the board's
-scale factors and calibrated bias, via tiltlog.wire.units), never from the rounded JSON topics. The
-gyro-integrated angle is computed exactly as the recorder computes `/tilt.angle_gyro_deg`:
-the bias-corrected rate integrated over device-time steps, restarted at the accelerometer angle
-at the first sample of each board boot; so the two agree to the 9 significant digits /tilt
-stores (tests/test_export.py checks every row).
+scale factors and calibrated bias), never from the rounded JSON topics, by the functions the
+recorder uses for /tilt (tiltlog.wire.units): the gyro-integrated angle restarts at each board
+boot there and here alike, so the two agree to the 9 significant digits /tilt stores (the
+tests check every row).
 
 Columns (docs/export.md), time first; the groups `--topics` selects are marked:
 
@@ -24,37 +23,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from tiltlog.errors import TiltlogError
-from tiltlog.estimation.baselines import gyro_integrated_angle
+from tiltlog.errors import ExportError
+from tiltlog.files import check_output_path
+from tiltlog.firmware import binary_protocol as bp
 from tiltlog.metrics.references import nearest_samples, recording_holds
-from tiltlog.outputs.csv_writer import check_output_path, write_series_csv
+from tiltlog.outputs.csv_writer import write_series_csv
 from tiltlog.recording import layout
-from tiltlog.recording.reader import Recording, open_recording, truth_columns
+from tiltlog.recording.reader import Recording, open_recording
 from tiltlog.wire import units
 
-__all__ = [
-    "ExportError",
-    "ExportOptions",
-    "ExportResult",
-    "GROUPS",
-    "build_table",
-    "column_decimals",
-    "export_csv",
-    "write_series_csv",
-]
-
-RAW_NAMES = ("raw_ax", "raw_ay", "raw_az", "raw_temp", "raw_gx", "raw_gy", "raw_gz")
+RAW_NAMES = tuple(f"raw_{name}" for name in bp.RAW_FIELDS)
 IMU_COLUMNS = (
     "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
     "temperature_c",
 )  # fmt: skip
-TILT_COLUMNS = ("angle_acc_deg", "angle_gyro_deg", "angle_board_kalman_deg", "gyro_rate_dps")
-TRUTH_COLUMNS = ("truth_angle_deg", "truth_rate_dps")
-MARKER_COLUMNS = ("reference_angle_deg", "marker")
-RAW_COLUMNS = (*RAW_NAMES, "t_us")
-ALWAYS_COLUMNS = ("seq", "boot")
 
 # Column groups, in output order, and the recording topics that name them.
 GROUPS = ("imu", "tilt", "truth", "markers")
@@ -76,10 +59,6 @@ _DECIMALS = {
     "truth_rate_dps": 6,
     "reference_angle_deg": 6,
 }
-
-
-class ExportError(TiltlogError):
-    """An export that cannot be made as asked: unknown topics, a range outside the file."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -104,15 +83,12 @@ def export_csv(
 ) -> ExportResult:
     """Writes the recording at source as one CSV table at out (see the module docstring)."""
     # Check the output first: a wrong path should not cost reading an hour of samples.
-    out = check_output_path(out, force=options.force)
-    table = build_table(open_recording(source), options=options)
+    out = check_output_path(out, force=options.force, inputs=[source])
+    columns = export_columns(open_recording(source), options=options)
     rows = write_series_csv(
-        out,
-        {name: table[name].to_numpy() for name in table.columns},
-        decimals=column_decimals(),
-        force=options.force,
+        out, columns, decimals=column_decimals(), force=options.force, inputs=[source]
     )
-    return ExportResult(out, rows, tuple(table.columns))
+    return ExportResult(out, rows, tuple(columns))
 
 
 def column_decimals() -> dict[str, int]:
@@ -120,22 +96,33 @@ def column_decimals() -> dict[str, int]:
     return dict(_DECIMALS)
 
 
-def build_table(recording: Recording, *, options: ExportOptions = ExportOptions()) -> pd.DataFrame:
-    """One row per sample of the chosen time range, columns of the chosen groups."""
+def build_table(recording: Recording, *, options: ExportOptions = ExportOptions()):
+    """The export as a pandas DataFrame (pandas is imported only here: export_csv does not
+    need it, and importing it costs half a second)."""
+    import pandas as pd
+
+    return pd.DataFrame(export_columns(recording, options=options))
+
+
+def export_columns(
+    recording: Recording, *, options: ExportOptions = ExportOptions()
+) -> dict[str, np.ndarray]:
+    """One row per sample of the chosen time range, columns of the chosen groups, in order."""
     samples = recording.load_samples()  # first: a foreign MCAP is told it has no samples
     device = recording.require_device()
     truth = recording.load_truth()
     markers = recording.load_markers()
-    truth_angle, truth_rate = truth_columns(samples.device_time_ns, truth)
-    holds = recording_holds(
-        samples.device_time_ns / 1e9, truth_angle if truth is not None else None, markers
+    nothing = np.full(len(samples), np.nan)
+    truth_angle, truth_rate = (
+        truth.aligned_to(samples.device_time_ns) if truth is not None else (nothing, nothing)
     )
+    holds = recording_holds(samples.time_s, truth_angle if truth is not None else None, markers)
     groups = _resolve_groups(
         options.topics,
         has_data={"truth": truth is not None, "markers": bool(markers or holds)},
     )
     time_ns = samples.device_time_ns
-    time_s = time_ns / 1e9  # correctly rounded: the nearest double to the device time
+    time_s = samples.time_s
     lo, hi = _row_range(time_s, options.start_s, options.end_s, recording)
     raw = samples.raw
     cols: dict[str, np.ndarray] = {"time_s": time_s}
@@ -152,7 +139,7 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
         acc = units.acc_angle_deg(raw, device)
         rate = units.tilt_rate_dps(raw, device)
         cols["angle_acc_deg"] = acc
-        cols["angle_gyro_deg"] = gyro_angle(time_ns, samples.boot, acc, rate)
+        cols["angle_gyro_deg"] = units.gyro_angle_deg(time_ns, samples.boot, acc, rate)
         cols["angle_board_kalman_deg"] = samples.board_angle.astype(np.float64)
         cols["gyro_rate_dps"] = rate
     if "truth" in groups:
@@ -165,24 +152,7 @@ def build_table(recording: Recording, *, options: ExportOptions = ExportOptions(
         cols["t_us"] = samples.t_us
     cols["seq"] = samples.seq
     cols["boot"] = samples.boot
-    return pd.DataFrame({name: values[lo:hi] for name, values in cols.items()})
-
-
-def gyro_angle(
-    time_ns: np.ndarray, boot: np.ndarray, acc_angle: np.ndarray, rate: np.ndarray
-) -> np.ndarray:
-    """The recorder's /tilt angle_gyro_deg: per boot, from its first accelerometer angle.
-
-    A reset restarts the board's clock and calibration, so integrating across it would carry
-    a meaningless step; the recorder restarts there too.
-    """
-    out = np.empty(len(time_ns))
-    starts = np.concatenate(([0], np.flatnonzero(np.diff(boot)) + 1, [len(time_ns)]))
-    for lo, hi in zip(starts[:-1], starts[1:], strict=True):
-        t = time_ns[lo:hi]
-        dt = np.diff(t, prepend=t[0]) * 1e-9  # as the recorder: integer ns, then seconds
-        out[lo:hi] = gyro_integrated_angle(rate[lo:hi], dt, initial_angle=float(acc_angle[lo]))
-    return out
+    return {name: values[lo:hi] for name, values in cols.items()}
 
 
 def _resolve_groups(topics: tuple[str, ...] | None, *, has_data: dict[str, bool]) -> set[str]:

@@ -9,14 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from tiltlog import __version__
-from tiltlog.errors import TiltlogError
 from tiltlog.estimation.sweep import config_label
+from tiltlog.files import atomic_output, check_output_path
 from tiltlog.recording import layout, messages
 from tiltlog.recording.mcap_writer import McapWriter
 from tiltlog.recording.reader import Recording
 from tiltlog.replay import TrialResult
-
-BASELINES = ("acc", "gyro", "board")
 
 
 def replay_topics(result: TrialResult) -> dict[str, tuple[str, str, str]]:
@@ -35,16 +33,16 @@ def replay_topics(result: TrialResult) -> dict[str, tuple[str, str, str]]:
     return topics
 
 
-def write_replay_mcap(recording: Recording, result: TrialResult, path: Path) -> int:
-    """Copies every message of the recording and adds the replayed topics; returns the count."""
+def write_replay_mcap(
+    recording: Recording, result: TrialResult, path: Path, *, force: bool = False
+) -> int:
+    """Copies every message of the recording and adds the replayed topics; returns the count.
 
+    The file appears whole or not at all (tiltlog.files.atomic_output)."""
+    check_output_path(path, force=force, inputs=[recording.path])
     offset = recording.log_time_offset_ns()
     copied = 0
-    try:
-        out = path.open("wb")
-    except OSError as err:
-        raise TiltlogError(f"{path} cannot be written: {err.strerror}.") from err
-    with out:
+    with atomic_output(path, force=force) as out:
         writer = McapWriter(
             out, profile=layout.PROFILE, library=f"{layout.LIBRARY_PREFIX} {__version__} replay"
         )

@@ -11,7 +11,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ConfigError, OutputError
+from tiltlog.files import check_output_path
+from tiltlog.outputs.csv_writer import write_series_csv
 from tiltlog.outputs.progress import progress
 from tiltlog.outputs.replay_mcap import series_columns, write_replay_mcap
 from tiltlog.outputs.report import format_results, results_json
@@ -23,7 +25,6 @@ from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
 class ReplayRequest:
     files: tuple[Path, ...]
     options: ReplayOptions
-    as_json: bool = False
     mcap_out: Path | None = None
     csv_out: Path | None = None
     force: bool = False
@@ -51,22 +52,17 @@ def _targets(out: Path | None, files: tuple[Path, ...], suffix: str, force: bool
         targets = [out]
     else:
         if not out.is_dir():
-            raise TiltlogError(
+            raise OutputError(
                 f"With several recordings, {out} must be an existing folder to write one "
                 f"{suffix} file per recording into."
             )
         targets = [out / f"{f.stem}-replay{suffix}" for f in files]
-    for target in targets:
-        if target.exists() and not force:
-            raise TiltlogError(f"{target} already exists; choose another name or add --force.")
-        if not target.parent.exists():
-            raise TiltlogError(f"The folder {target.parent} does not exist; create it first.")
-    return targets
+    return [check_output_path(target, force=force, inputs=files) for target in targets]
 
 
 def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> ReplayRun:
     if not request.files:
-        raise TiltlogError("Give at least one recording to replay.")
+        raise ConfigError("Give at least one recording to replay.")
     mcaps = _targets(request.mcap_out, request.files, ".mcap", request.force)
     csvs = _targets(request.csv_out, request.files, ".csv", request.force)
     results, written = [], []
@@ -78,13 +74,15 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
             result = replay_recording(inputs, request.options)
             results.append(result)
             if mcap_out is not None:
-                write_replay_mcap(recording, result, mcap_out)
+                write_replay_mcap(recording, result, mcap_out, force=request.force)
                 written.append(mcap_out)
             if csv_out is not None:
-                from tiltlog.outputs.export import write_series_csv
-
-                truth = inputs.truth
-                write_series_csv(csv_out, series_columns(result, truth))
+                write_series_csv(
+                    csv_out,
+                    series_columns(result, inputs.truth),
+                    force=request.force,
+                    inputs=request.files,
+                )
                 written.append(csv_out)
             step()
     return ReplayRun(tuple(results), tuple(written))

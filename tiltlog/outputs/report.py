@@ -12,21 +12,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from tiltlog.experiments import Experiment
 from tiltlog.replay import TrialResult
 
-# The study's averages over 3 trials (paper §5; design.md): std of each signal, degrees.
-STUDY_NOISE = {
-    "static": {"acc": 0.192, "gyro": 0.136, "kalman": 0.075},
-    "long": {"acc": 0.172, "gyro": 0.217, "kalman": 0.063},
-}
-EXPERIMENT_TITLES = {
-    "static": "Experiment 1 — static, short",
-    "long": "Experiment 2 — static, long",
-    "angles": "Experiment 3 — fixed angles",
-    "steps": "Experiment 4 — steps between fixed angles",
-    "wheel": "Experiment 5 — rotating wheel",
-    "free": "Free recording",
-}
 _SIGNAL_NAMES = {
     "acc": "angle_acc",
     "gyro": "angle_gyro",
@@ -72,16 +60,16 @@ def _mean(values: list[float | None]) -> float | None:
 
 def format_results(results: Sequence[TrialResult]) -> str:
     """Everything replay found, grouped by experiment, one section per metric."""
-    by_experiment: dict[str, list[TrialResult]] = {}
+    by_experiment: dict[Experiment, list[TrialResult]] = {}
     for r in results:
         by_experiment.setdefault(r.experiment, []).append(r)
     return "\n\n".join(_format_experiment(exp, trials) for exp, trials in by_experiment.items())
 
 
-def _format_experiment(experiment: str, trials: list[TrialResult]) -> str:
+def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str:
     trials = sorted(trials, key=lambda r: (r.trial, str(r.path)))
     n = len(trials)
-    head = [f"{EXPERIMENT_TITLES.get(experiment, experiment)}: {n} trial{'s' * (n != 1)}"]
+    head = [f"{experiment.title}: {n} trial{'s' * (n != 1)}"]
     for r in trials:
         head.append(f"  trial {r.trial}: {r.path} — {r.n_samples} samples, {r.duration_s:.1f} s")
     parts = ["\n".join(head)]
@@ -104,9 +92,9 @@ def _trial_columns(trials) -> list[str]:
     return [f"trial {r.trial}" for r in trials] if len(trials) > 1 else []
 
 
-def _noise(experiment: str, trials: list[TrialResult]) -> str:
+def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
     settled = max(r.settled_s for r in trials)
-    study = STUDY_NOISE.get(experiment, {})
+    study = experiment.study_noise_deg
     header = ["signal", *_trial_columns(trials), "std (IQR)", "std", "peak-peak"]
     if study:
         header.append("study")
@@ -131,7 +119,7 @@ def _noise(experiment: str, trials: list[TrialResult]) -> str:
     return title + "\n" + _table(header, rows)
 
 
-def _drift(experiment: str, trials: list[TrialResult]) -> str:
+def _drift(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["trial", "gyro slope °/min", "change °", "Kalman bias °/s", "bias as °/min"]
     rows = []
     for r in trials:
@@ -158,7 +146,7 @@ def _drift(experiment: str, trials: list[TrialResult]) -> str:
     return "Drift of the gyro-integrated angle (linear fit)\n" + _table(header, rows)
 
 
-def _accuracy(experiment: str, trials: list[TrialResult]) -> str:
+def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
     ests = _estimates(trials)
     header = ["reference °", *[_name(e) for e in ests]]
     errors: dict[float, dict[str, list[float]]] = {}
@@ -190,7 +178,7 @@ def _accuracy(experiment: str, trials: list[TrialResult]) -> str:
     )
 
 
-def _steps(experiment: str, trials: list[TrialResult]) -> str:
+def _steps(experiment: Experiment, trials: list[TrialResult]) -> str:
     ests = [e for e in _estimates(trials) if e != "gyro"]
     header = ["signal", "steps", "rise s", "settling s (±0.5°)", "overshoot °", "lag s"]
     rows = []
@@ -212,7 +200,7 @@ def _steps(experiment: str, trials: list[TrialResult]) -> str:
     )
 
 
-def _periodic(experiment: str, trials: list[TrialResult]) -> str:
+def _periodic(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["signal", "kind", "frequency Hz", "amplitude °", "residual RMS °", "smoothness °"]
     rows = []
     for est in _estimates(trials):
@@ -232,7 +220,7 @@ def _periodic(experiment: str, trials: list[TrialResult]) -> str:
     )
 
 
-def _truth(experiment: str, trials: list[TrialResult]) -> str:
+def _truth(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["signal", "RMSE °", "max error °", "mean error °", "lag s"]
     rows = []
     for est in _estimates(trials):
@@ -249,7 +237,7 @@ def _truth(experiment: str, trials: list[TrialResult]) -> str:
     return "Against the simulator's ground truth, means over trials\n" + _table(header, rows)
 
 
-def _axis(experiment: str, trials: list[TrialResult]) -> str:
+def _axis(experiment: Experiment, trials: list[TrialResult]) -> str:
     lines = ["Gyro axis check"]
     for r in trials:
         lines.append(f"  trial {r.trial}: {r.metrics['axis'].message}")
@@ -294,7 +282,7 @@ def results_json(results: Sequence[TrialResult]) -> dict:
         trials.append(
             {
                 "file": str(r.path),
-                "experiment": r.experiment,
+                "experiment": r.experiment.value,
                 "trial": r.trial,
                 "samples": r.n_samples,
                 "duration_s": r.duration_s,
@@ -308,4 +296,5 @@ def results_json(results: Sequence[TrialResult]) -> dict:
                 "warnings": list(r.warnings),
             }
         )
-    return {"trials": trials, "study": STUDY_NOISE}
+    study = {e.value: e.study_noise_deg for e in Experiment if e.study_noise_deg}
+    return {"trials": trials, "study": study}

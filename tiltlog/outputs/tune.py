@@ -21,16 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.errors import ConfigError, DataError, TuneError
 from tiltlog.estimation.sweep import config_label, kalman_grid
-from tiltlog.kalman import KalmanConfig, kalman_filter
+from tiltlog.kalman import KalmanConfig
 from tiltlog.metrics.holds import hold_accuracy
 from tiltlog.metrics.noise import kalman_convergence, noise_stats
 from tiltlog.metrics.steps import step_responses
 from tiltlog.metrics.truth import against_truth
 from tiltlog.outputs.progress import progress
 from tiltlog.recording.reader import open_recording
-from tiltlog.replay import ReplayInputs, prepare
+from tiltlog.replay import ReplayInputs, prepare, run_kalman, unwraps
 
 OBJECTIVES = ("truth", "reference", "noise")
 # A configuration must have settled by this share of a recording: judged on less than the
@@ -94,19 +94,13 @@ class TuneResult:
 
 
 def _score_trial(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> dict[str, np.ndarray]:
-    result = kalman_filter(
-        inputs.acc_angle,
-        inputs.gyro_rate,
-        inputs.dt,
-        configs,
-        unwrap_output=inputs.session.experiment == "wheel",
-    )
+    result = run_kalman(inputs, configs, unwrap=unwraps(inputs))
     n = len(configs)
     noise, response = np.empty(n), np.empty(n)
     rmse = np.full(n, np.nan)
     ref = np.full(n, np.nan)
     step_holds = [h for h in inputs.holds if h.reference_deg is not None]
-    has_steps = len(step_holds) >= 2 and inputs.session.experiment in ("steps", "angles")
+    has_steps = len(step_holds) >= 2 and inputs.session.experiment.steps_between_holds
     for i, config in enumerate(configs):
         angle = np.asarray(result.angle[i], dtype=np.float64)
         settled = kalman_convergence(inputs.dt, config, n_samples=len(angle))
@@ -141,14 +135,14 @@ def _score_trial(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> dic
 def _steps(inputs: ReplayInputs, angle: np.ndarray, holds) -> list[float]:
     try:
         responses = step_responses(inputs.t, angle, holds, reference=inputs.truth)
-    except TiltlogError:
+    except DataError:
         return []
     return [s.settling_time_s if s.settling_time_s is not None else np.inf for s in responses]
 
 
 def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False) -> TuneResult:
     if not files:
-        raise TiltlogError("Give at least one recording to tune on.")
+        raise ConfigError("Give at least one recording to tune on.")
     configs = options.configs()
     per_trial = []
     with progress("tuning", total=len(files), enabled=show_progress) as step:
@@ -159,35 +153,7 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
         k: np.vstack([t[k] for t in per_trial]) for k in ("noise", "response", "rmse", "reference")
     }
     mean = {k: v.mean(axis=0) for k, v in stack.items()}
-    if options.objective == "truth":
-        if np.isnan(mean["rmse"]).any():
-            raise TiltlogError(
-                "The truth objective needs ground truth in every recording; it is only in "
-                "simulated ones (tiltlog simulate). Use --objective noise or reference instead."
-            )
-        score = mean["rmse"]
-    elif options.objective == "reference":
-        if np.isnan(mean["reference"]).all():
-            raise TiltlogError(
-                "The reference objective needs holds with reference angles (record with "
-                "--ref-angles or mark them while recording); none were found."
-            )
-        score = np.where(np.isnan(mean["reference"]), np.inf, mean["reference"])
-    else:
-        score = np.where(mean["response"] <= options.max_settling_s, mean["noise"], np.inf)
-        if not np.isfinite(score).any():
-            raise TiltlogError(
-                f"No configuration responds within {options.max_settling_s:g} s; allow a "
-                "longer --max-settling or widen the search (--q, --q-bias, --r)."
-            )
-    # A filter still starting up when a recording ends has not shown how it behaves: it may
-    # score well only by ignoring the accelerometer. It cannot win any objective.
-    score = np.where(np.isfinite(mean["noise"]), score, np.inf)
-    if not np.isfinite(score).any():
-        raise TiltlogError(
-            "No configuration settles within these recordings; record longer or widen the "
-            "search (--q, --q-bias, --r)."
-        )
+    score = _objective(options, mean)
     candidates = [
         Candidate(
             config=c,
@@ -209,6 +175,40 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
         "step settling" if has_steps else "convergence",
         len(files),
     )
+
+
+def _objective(options: TuneOptions, mean: dict[str, np.ndarray]) -> np.ndarray:
+    """Each candidate's score under the objective (smaller is better, inf: cannot win)."""
+    if options.objective == "truth":
+        if np.isnan(mean["rmse"]).any():
+            raise TuneError(
+                "The truth objective needs ground truth in every recording; it is only in "
+                "simulated ones (tiltlog simulate). Use --objective noise or reference instead."
+            )
+        score = mean["rmse"]
+    elif options.objective == "reference":
+        if np.isnan(mean["reference"]).all():
+            raise TuneError(
+                "The reference objective needs holds with reference angles (record with "
+                "--ref-angles or mark them while recording); none were found."
+            )
+        score = np.where(np.isnan(mean["reference"]), np.inf, mean["reference"])
+    else:
+        score = np.where(mean["response"] <= options.max_settling_s, mean["noise"], np.inf)
+        if not np.isfinite(score).any():
+            raise TuneError(
+                f"No configuration responds within {options.max_settling_s:g} s; allow a "
+                "longer --max-settling or widen the search (--q, --q-bias, --r)."
+            )
+    # A filter still starting up when a recording ends has not shown how it behaves: it may
+    # score well only by ignoring the accelerometer. It cannot win any objective.
+    score = np.where(np.isfinite(mean["noise"]), score, np.inf)
+    if not np.isfinite(score).any():
+        raise TuneError(
+            "No configuration settles within these recordings; record longer or widen the "
+            "search (--q, --q-bias, --r)."
+        )
+    return score
 
 
 def format_tune(result: TuneResult, *, top: int = 10) -> str:

@@ -1,7 +1,7 @@
 """The recording layout: every topic, schema and metadata name of a tiltlog MCAP file.
 
 Everything that writes or reads a recording takes its names from here; docs/recording.md
-describes the same layout and tests/test_layout.py checks the two agree.
+describes the same layout and tests/recording/test_layout_doc.py checks the two agree.
 """
 
 from __future__ import annotations
@@ -57,8 +57,6 @@ META_DEVICE = "tiltlog.device"  # the board's HELLO, every field as text
 META_SESSION = "tiltlog.session"  # experiment, trial, note, reference angles, host, version …
 META_LINK_SUMMARY = "tiltlog.link_summary"  # final link counters, written at close
 META_REPLAY = "tiltlog.replay"  # in replayed files: what was replayed, with which filters
-
-EXPERIMENTS = ("static", "long", "angles", "steps", "wheel", "free")
 
 # How often the recorder closes a zstd chunk and fsyncs: the most a crash can lose.
 FLUSH_INTERVAL_S = 1.0

@@ -2,7 +2,7 @@
 the schemas.
 
 `python -m tiltlog.recording.layout_doc` rewrites the marked sections of docs/recording.md in place;
-tests/test_layout_doc.py fails when the doc and the code disagree.
+tests/recording/test_layout_doc.py fails when the doc and the code disagree.
 """
 
 from __future__ import annotations

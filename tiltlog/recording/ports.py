@@ -9,15 +9,11 @@ from __future__ import annotations
 
 import errno
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import PortError
 
 RP2040_USB_VID = 0x2E8A  # Raspberry Pi: RP2040 boards running MicroPython
 SIM_HANDLER_PACKAGE = "tiltlog.sim.urlhandler"
 READ_TIMEOUT_S = 0.05  # short, so the record loop stays responsive to Ctrl-C and its display
-
-
-class PortError(TiltlogError):
-    """The port could not be found or opened."""
 
 
 def register_url_handlers() -> None:

@@ -1,9 +1,9 @@
 """Reading tiltlog recordings: metadata, topic counts, and the lossless sample columns, fast.
 
 The samples are loaded from the `/imu/frames` topic (the SAMPLE frames exactly as received,
-batched; see docs/recording.md), never from the per-sample JSON topics: for each chunk the
-summary's chunk index points at the chunk's Message Index for that one channel, so only those
-few messages are parsed, and the frames are decoded with one numpy structured dtype.
+batched; see docs/recording.md), never from the per-sample JSON topics: the recorder writes that
+topic to chunks of its own, so mcap's reader, with every chunk's CRC checked, decompresses and
+parses only those few messages, and the frames are decoded with one numpy structured dtype.
 
 A file that was not closed (power cut, kill -9) has no summary; it is read record by record up
 to the last complete chunk, and the Recording says it was recovered.
@@ -13,55 +13,18 @@ from __future__ import annotations
 
 import base64
 import json
-import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
-from tiltlog.firmware import binary_protocol as bp
+from tiltlog.errors import RecordingError
 from tiltlog.recording import layout
 from tiltlog.recording.mcap_writer import MAGIC
-from tiltlog.wire.columns import decode_samples
+from tiltlog.wire import columns
+from tiltlog.wire.columns import Samples, TruthColumns
 from tiltlog.wire.device_info import DeviceInfo
-
-# A TRUTH frame as a record (docs/protocol.md): header, bp.TRUTH_FMT's payload, CRC.
-TRUTH_DTYPE = np.dtype(
-    [("head", "V6"), ("t_us", "<u4"), ("angle_deg", "<f4"), ("rate_dps", "<f4"), ("crc", "<u4")]
-)
-assert TRUTH_DTYPE.itemsize == bp.OVERHEAD + bp.TRUTH_SIZE
-
-
-class RecordingError(TiltlogError):
-    """A file that is not a readable tiltlog recording."""
-
-
-@dataclass(frozen=True)
-class Samples:
-    """The samples of a recording as columns (one row per SAMPLE frame received)."""
-
-    device_time_ns: np.ndarray  # int64, since the first sample; monotonic across resets
-    seq: np.ndarray  # uint16
-    boot: np.ndarray  # int32: which board boot each sample belongs to
-    t_us: np.ndarray  # uint32: the board's own ticks
-    raw: np.ndarray  # (n, 7) int16: ax, ay, az, temp, gx, gy, gz as read
-    board_angle: np.ndarray  # float32: the on-board filter's angle
-
-    def __len__(self) -> int:
-        return len(self.seq)
-
-    @property
-    def time_s(self) -> np.ndarray:
-        return self.device_time_ns * 1e-9
-
-
-@dataclass(frozen=True)
-class Truth:
-    device_time_ns: np.ndarray
-    angle_deg: np.ndarray
-    rate_dps: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -84,7 +47,6 @@ class Recording:
     end_ns: int
     recovered: bool  # True when the file had no summary (not closed) and was read to its end
     _records: list | None = field(default=None, repr=False)  # a scanned file's messages
-    _index: tuple | None = field(default=None, repr=False)  # an indexed file's summary
     _batches: list | None = field(default=None, repr=False)
 
     def require_device(self) -> DeviceInfo:
@@ -118,18 +80,15 @@ class Recording:
             )
         return _samples_from_batches(batches)
 
-    def load_truth(self) -> Truth | None:
+    def load_truth(self) -> TruthColumns | None:
         """The simulator's ground truth, or None for a recording of real hardware."""
         batches = [m for m in self._frame_batches() if m.get("truth_count")]
         if not batches:
             return None
         raw = b"".join(base64.b64decode(m["truth_frames"]) for m in batches)
         times = b"".join(base64.b64decode(m["truth_device_time_ns"]) for m in batches)
-        frames = np.frombuffer(raw, dtype=TRUTH_DTYPE)
-        return Truth(
-            np.frombuffer(times, "<i8"),
-            frames["angle_deg"].astype(np.float64),
-            frames["rate_dps"].astype(np.float64),
+        return TruthColumns.from_records(
+            columns.records(raw, columns.TRUTH_DTYPE), np.frombuffer(times, "<i8")
         )
 
     def load_markers(self) -> list[Marker]:
@@ -187,7 +146,6 @@ def _open_indexed(path: Path) -> Recording:
         topic_counts,
         stats.message_start_time if stats else 0,
         stats.message_end_time if stats else 0,
-        _index=(summary, {ch.topic: cid for cid, ch in channels.items()}),
     )
 
 
@@ -239,97 +197,38 @@ def _open_by_scanning(path: Path) -> Recording:
 
 # ---- message access ----
 def _iter_topic_messages(rec: Recording, topic: str):
-    """(log_time, JSON message) of one topic, in log-time order, parsing nothing else."""
+    """(log_time, JSON message) of one topic, in log-time order, parsing nothing else.
+
+    Indexed files are read with mcap's own reader, chunk CRCs checked: its chunk and Message
+    Index access is as fast as tiltlog's hand-written one was (benchmarks/replay.py), because
+    the speed comes from the chunk groups (one topic's chunks hold nothing else).
+    """
     if rec._records is not None:
         for t, log_time, msg in rec._records:
             if t == topic:
                 yield log_time, msg
         return
-    summary, ids = rec._index
-    channel_id = ids.get(topic)
-    if channel_id is None:
-        return
-    wanted = []
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
     with rec.path.open("rb") as f:
-        for chunk in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
-            index_offset = chunk.message_index_offsets.get(channel_id)
-            if index_offset is not None:
-                wanted.append((_message_index(f, index_offset), _read_chunk(f, chunk)))
-    # Decompressing whole chunks (every topic is in them) is most of a load's time; zstandard
-    # releases the GIL, so the chunks are decompressed on all cores, in order.
-    raw = [stored for _, stored in wanted]
-    if len(raw) > 1 and (os.cpu_count() or 1) > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, 8)) as pool:
-            chunks = list(pool.map(_decompress, raw))
-    else:
-        chunks = [_decompress(stored) for stored in raw]
-    for (entries, _), records in zip(wanted, chunks):
-        for log_time, offset in entries:
-            (length,) = struct.unpack_from("<Q", records, offset + 1)
-            yield log_time, json.loads(records[offset + 31 : offset + 9 + length])
-
-
-def _message_index(f, index_offset: int) -> list[tuple[int, int]]:
-    """(log_time, offset in the chunk's records) of one channel's messages, by log time."""
-    f.seek(index_offset)
-    opcode, _length = struct.unpack("<BQ", f.read(9))
-    _channel, nbytes = struct.unpack("<HI", f.read(6))
-    entries = np.frombuffer(f.read(nbytes), dtype="<u8").reshape(-1, 2)
-    order = np.argsort(entries[:, 0], kind="stable")
-    return [tuple(e) for e in entries[order].tolist()]
-
-
-def _read_chunk(f, chunk) -> tuple[str, bytes, int]:
-    """(compression, stored bytes, uncompressed size) of a chunk's records."""
-    f.seek(chunk.chunk_start_offset + 9)  # past opcode and record length
-    head = f.read(8 * 3 + 4 + 4)
-    _start, _end, uncompressed_size, _crc, clen = struct.unpack("<QQQII", head)
-    compression = f.read(clen).decode()
-    (size,) = struct.unpack("<Q", f.read(8))
-    return compression, f.read(size), uncompressed_size
-
-
-def _decompress(stored: tuple[str, bytes, int]) -> bytes:
-    compression, data, uncompressed_size = stored
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
-
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=uncompressed_size)
-    if compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(data)
-    raise RecordingError(f"a chunk uses compression {compression!r}, which tiltlog cannot read.")
+        try:
+            reader = make_reader(f, validate_crcs=True)
+            for _schema, _channel, message in reader.iter_messages(topics=[topic]):
+                yield message.log_time, json.loads(message.data)
+        except (McapError, ValueError, EOFError, struct.error) as err:
+            # zstandard's ZstdError and json's errors are ValueErrors too
+            raise RecordingError(
+                f"{rec.path} is damaged: its {topic} messages cannot be read ({err})."
+            ) from err
 
 
 def _samples_from_batches(batches: list[dict]) -> Samples:
     frames = [base64.b64decode(m["sample_frames"]) for m in batches]
     times = [np.frombuffer(base64.b64decode(m["sample_device_time_ns"]), "<i8") for m in batches]
     boots = [np.full(m["sample_count"], m["boot"], np.int32) for m in batches]
-    columns = decode_samples(b"".join(frames))
-    return Samples(
-        device_time_ns=np.concatenate(times) if times else np.zeros(0, np.int64),
-        seq=columns.seq,
-        boot=np.concatenate(boots) if boots else np.zeros(0, np.int32),
-        t_us=columns.t_us,
-        raw=columns.raw,
-        board_angle=columns.angle,
+    return Samples.from_records(
+        columns.records(b"".join(frames)),
+        np.concatenate(times) if times else np.zeros(0, np.int64),
+        np.concatenate(boots) if boots else np.zeros(0, np.int32),
     )
-
-
-def truth_columns(time_ns: np.ndarray, truth) -> tuple[np.ndarray, np.ndarray]:
-    """The TRUTH frame of each sample (same device time), NaN where it was lost or absent."""
-    angle = np.full(len(time_ns), np.nan)
-    rate = np.full(len(time_ns), np.nan)
-    if truth is None or not len(truth.device_time_ns):
-        return angle, rate
-    idx = np.searchsorted(time_ns, truth.device_time_ns)
-    ok = idx < len(time_ns)
-    ok[ok] = time_ns[idx[ok]] == truth.device_time_ns[ok]
-    angle[idx[ok]] = truth.angle_deg[ok]
-    rate[idx[ok]] = truth.rate_dps[ok]
-    return angle, rate

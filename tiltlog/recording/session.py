@@ -15,13 +15,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from tiltlog import __version__
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ConfigError
+from tiltlog.experiments import Experiment
 from tiltlog.recording import layout
 
 
 @dataclass(frozen=True)
 class Session:
-    experiment: str = "free"
+    experiment: Experiment = Experiment.FREE  # a name (str) is accepted and checked
     trial: int = 1
     note: str = ""
     ref_angles: tuple[float, ...] = ()
@@ -30,17 +31,13 @@ class Session:
     scenario: str = ""  # the sim:// URL when simulated, else empty
 
     def __post_init__(self) -> None:
-        if self.experiment not in layout.EXPERIMENTS:
-            raise TiltlogError(
-                f"Unknown experiment {self.experiment!r}; choose one of "
-                f"{', '.join(layout.EXPERIMENTS)}."
-            )
+        object.__setattr__(self, "experiment", Experiment.parse(self.experiment))
         if self.trial < 1:
-            raise TiltlogError(f"The trial number must be 1 or more, not {self.trial}.")
+            raise ConfigError(f"The trial number must be 1 or more, not {self.trial}.")
 
     def to_metadata(self) -> dict[str, str]:
         return {
-            "experiment": self.experiment,
+            "experiment": self.experiment.value,
             "trial": str(self.trial),
             "note": self.note,
             "ref_angles_deg": ",".join(_fmt(a) for a in self.ref_angles),
@@ -56,9 +53,11 @@ class Session:
 
     @classmethod
     def from_metadata(cls, meta: dict[str, str]) -> Session:
-        experiment = meta.get("experiment", "free")
+        experiment = meta.get("experiment", "")
+        known = {e.value for e in Experiment}
         return cls(
-            experiment=experiment if experiment in layout.EXPERIMENTS else "free",
+            # a recording of a newer tiltlog may name an experiment this one does not know
+            experiment=experiment if experiment in known else Experiment.FREE,
             trial=int(meta.get("trial", "1") or 1),
             note=meta.get("note", ""),
             ref_angles=parse_ref_angles(meta.get("ref_angles_deg") or None),
@@ -89,12 +88,12 @@ def parse_ref_angles(text: str | None) -> tuple[float, ...]:
         try:
             value = float(part)
         except ValueError:
-            raise TiltlogError(
+            raise ConfigError(
                 f"Reference angle {part!r} is not a number; give degrees separated by commas, "
                 "e.g. --ref-angles 0,30,45,60."
             ) from None
         if not math.isfinite(value) or abs(value) > 360:
-            raise TiltlogError(f"Reference angle {part} is outside -360…360 degrees.")
+            raise ConfigError(f"Reference angle {part} is outside -360…360 degrees.")
         angles.append(value)
     return tuple(angles)
 
@@ -107,13 +106,3 @@ def default_output_path(session: Session, started: datetime, folder: Path = Path
     """e.g. static-trial1-20261214-193005.mcap: experiment, trial and local start time."""
     stamp = started.strftime("%Y%m%d-%H%M%S")
     return folder / f"{session.experiment}-trial{session.trial}-{stamp}.mcap"
-
-
-def check_output_path(path: Path, *, force: bool) -> None:
-    """Refuses to overwrite a file unless forced, and a folder that does not exist."""
-    if path.exists() and path.is_dir():
-        raise TiltlogError(f"{path} is a folder; give a file name ending in .mcap.")
-    if path.exists() and not force:
-        raise TiltlogError(f"{path} already exists; choose another name or add --force.")
-    if not path.parent.exists():
-        raise TiltlogError(f"The folder {path.parent} does not exist; create it first.")

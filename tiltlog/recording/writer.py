@@ -19,39 +19,50 @@ from pathlib import Path
 import numpy as np
 
 from tiltlog import __version__
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import DiskFullError, OutputError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording import layout, messages
 from tiltlog.recording.mcap_writer import McapWriter
 from tiltlog.recording.session import Session
 from tiltlog.wire import units
-from tiltlog.wire.decoder import Batch, Error, Hello, LinkStats, Log, Reset, Status, TextLine, Truth
+from tiltlog.wire.clock import boot_spans
+from tiltlog.wire.columns import pack_truth_frames
 from tiltlog.wire.device_info import DeviceInfo
+from tiltlog.wire.records import Batch, Error, Hello, LinkStats, Log, Reset, Status, TextLine, Truth
 
-LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
-
-
-class DiskFullError(TiltlogError):
-    pass
+# The decoder's counters each file keeps, under the decoder's own names.
+SUMMARY_COUNTERS = (
+    "frames_ok",
+    "frames_lost",
+    "sequence_gaps",
+    "crc_errors",
+    "frames_truncated",
+    "frames_malformed",
+    "bytes_received",
+    "bytes_discarded",
+    "text_lines",
+    "resets",
+)
+LINK_COUNTERS = (
+    "frames_ok",
+    "frames_lost",
+    "crc_errors",
+    "bytes_discarded",
+    "text_lines",
+    "resets",
+    "bytes_received",
+)  # fmt: skip  (the /link topic, once a second)
 
 
 def link_summary(stats: LinkStats, samples: int, duration_s: float) -> dict[str, str]:
     """The link counters as the tiltlog.link_summary metadata record (all text)."""
-    return {
+    summary = {
         "samples": str(samples),
         "duration_s": repr(duration_s),  # device time from the first to the last sample
-        "frames_ok": str(stats.frames_ok),
-        "frames_lost": str(stats.frames_lost),
-        "sequence_gaps": str(stats.seq_gaps),
         "loss_percent": f"{stats.loss_percent:.4f}",
-        "crc_errors": str(stats.crc_failures),
-        "frames_truncated": str(stats.frames_truncated),
-        "frames_malformed": str(stats.frames_malformed),
-        "bytes_received": str(stats.bytes_in),
-        "bytes_discarded": str(stats.bytes_discarded),
-        "text_lines": str(stats.text_lines),
-        "resets": str(stats.resets),
     }
+    summary.update((name, str(getattr(stats, name))) for name in SUMMARY_COUNTERS)
+    return summary
 
 
 class RecordingWriter:
@@ -63,7 +74,7 @@ class RecordingWriter:
         try:
             self._file = self.path.open("wb")
         except OSError as err:
-            raise TiltlogError(f"{self.path} cannot be written: {err.strerror}.") from err
+            raise OutputError(f"{self.path} cannot be written: {err.strerror}.") from err
         self._mcap = McapWriter(
             self._file,
             profile=layout.PROFILE,
@@ -91,9 +102,7 @@ class RecordingWriter:
         self.last_board_angle: float | None = None
         self._offset_ns: int | None = None  # host UTC ns - device ns, set at the first sample
         self._first_time_ns: int | None = None  # device time_ns of the first sample
-        self._gyro_angle: float | None = None  # host-side gyro integration state
-        self._gyro_boot = -1
-        self._gyro_prev_ns = 0
+        self._gyro_angle = units.GyroAngle()  # /tilt's angle_gyro_deg, across batches
         self._last_time_ns: int | None = None
         self._next_tf_ns = 0
         self._pending_frames: list[bytes] = []
@@ -102,7 +111,6 @@ class RecordingWriter:
         self._pending_truth_times: list[int] = []
         self._pending_boot = 0
         self._pending_count = 0
-        self._truth_encoder = bp.Encoder()
         self._closed = False
         # The recording ends here (device seconds): later samples of the last read are not
         # part of it. None: no limit.
@@ -136,14 +144,14 @@ class RecordingWriter:
                 truths.append(record)  # splitting the run per TRUTH cost ~150 µs a sample
                 continue
             if index > start:
-                self._samples(samples, start, index, host_ns)
+                self._samples(batch, start, index, host_ns)
                 start = index
             if truths:
                 self._truths(truths, host_ns)
                 truths = []
             self._record(record, host_ns)
         if len(samples) > start:
-            self._samples(samples, start, len(samples), host_ns)
+            self._samples(batch, start, len(samples), host_ns)
         if truths:
             self._truths(truths, host_ns)
 
@@ -157,15 +165,15 @@ class RecordingWriter:
         elif isinstance(record, Log):
             self.log(record.level, record.text, "board", host_ns)
         elif isinstance(record, TextLine):
-            level = LOG_ERROR if _looks_like_error(record.text) else LOG_INFO
+            level = bp.LOG_ERROR if _looks_like_error(record.text) else bp.LOG_INFO
             self.log(level, record.text, "repl", host_ns)
         elif isinstance(record, Error):
             name = bp.FRAME_NAMES.get(record.cmd_type, hex(record.cmd_type))
-            self.log(LOG_ERROR, f"board refused {name}: {record.message}", "board", host_ns)
+            self.log(bp.LOG_ERROR, f"board refused {name}: {record.message}", "board", host_ns)
         elif isinstance(record, Reset):
             self._flush_frames()
             self.log(
-                LOG_WARNING,
+                bp.LOG_WARNING,
                 f"board reset ({record.reason}); boot {record.boot} begins",
                 "tiltlog",
                 host_ns,
@@ -177,94 +185,73 @@ class RecordingWriter:
             self.device = device
             self._mcap.add_metadata(layout.META_DEVICE, device.to_metadata())
 
-    def _samples(self, block, lo: int, hi: int, host_ns: int) -> None:
+    def _samples(self, batch: Batch, lo: int, hi: int, host_ns: int) -> None:
+        """Samples lo..hi of a batch (one boot's run): their topics and the lossless store."""
         if self.device is None:
             return  # cannot convert before a HELLO; the recorder never starts streaming first
-        device = self.device
-        time_ns = block.time_ns[lo:hi]
-        raw = block.raw[lo:hi]
-        boots = block.boot[lo:hi]
+        spans = boot_spans(batch.samples.boot[lo:hi])
+        if len(spans) > 1:  # (a Reset event splits runs already; this keeps it so regardless)
+            for a, b in spans:
+                self._samples(batch, lo + a, lo + b, host_ns)
+            return
+        time_ns = batch.samples.device_time_ns[lo:hi]
         if self._offset_ns is None:
             self._first_time_ns = int(time_ns[0])
             self._offset_ns = host_ns
         self.seen_s = float(self.device_seconds(time_ns[-1]))
-        if self.limit_s is not None:
-            keep = int(
-                np.searchsorted(time_ns, self._first_time_ns + self.limit_s * 1e9, side="right")
-            )
-            if keep < len(time_ns):
-                hi = lo + keep
-                if hi == lo:
-                    return
-                time_ns, raw, boots = time_ns[:keep], raw[:keep], boots[:keep]
+        if self.limit_s is not None:  # later samples of the last read are past the end
+            end = self._first_time_ns + self.limit_s * 1e9
+            hi = lo + int(np.searchsorted(time_ns, end, side="right"))
+            if hi == lo:
+                return
+        self._sample_topics(batch.samples, lo, hi, host_ns)
+        self._store_frames(batch, lo, hi)
+
+    def _sample_topics(self, block, lo: int, hi: int, host_ns: int) -> None:
+        """/imu, /tilt (every sample) and /tf (at TRANSFORM_RATE_HZ) of samples lo..hi."""
+        device = self.device
+        time_ns, raw, boots = block.device_time_ns[lo:hi], block.raw[lo:hi], block.boot[lo:hi]
+        board_angle = block.board_angle[lo:hi]
         t_s = self.device_seconds(time_ns)
         log_times = (time_ns - self._first_time_ns + self._offset_ns).tolist()
         publish = [host_ns] * len(log_times)
         acc_angle = units.acc_angle_deg(raw, device)
         rate = units.tilt_rate_dps(raw, device)
-        gyro_angle = self._integrate_gyro(time_ns, boots, acc_angle, rate)
         seq = block.seq[lo:hi]
-        self._mcap.add_messages(
-            self._channels[layout.IMU.topic],
-            log_times,
-            messages.imu_messages(
-                t_s,
-                seq,
-                boots,
-                block.t_us[lo:hi],
-                raw,
-                units.accel_g(raw, device),
-                units.gyro_dps(raw, device),
-                units.temperature_c(raw),
-            ),
-            publish,
-            seq.tolist(),
+        imu = messages.imu_messages(
+            t_s,
+            seq,
+            boots,
+            block.t_us[lo:hi],
+            raw,
+            units.accel_g(raw, device),
+            units.gyro_dps(raw, device),
+            units.temperature_c(raw),
         )
-        self._mcap.add_messages(
-            self._channels[layout.TILT.topic],
-            log_times,
-            messages.tilt_messages(t_s, acc_angle, gyro_angle, block.angle[lo:hi], rate),
-            publish,
-        )
-        self._transforms(time_ns, block.angle[lo:hi], log_times, host_ns)
-        # The lossless store: frames as received, batched per boot.
-        boot = int(boots[0])
-        if boot != self._pending_boot or int(boots[-1]) != boot:
+        self._mcap.add_messages(self._channels[layout.IMU.topic], log_times, imu, publish,
+                                seq.tolist())  # fmt: skip
+        gyro_angle = self._gyro_angle.extend(time_ns, boots, acc_angle, rate)
+        tilt = messages.tilt_messages(t_s, acc_angle, gyro_angle, board_angle, rate)
+        self._mcap.add_messages(self._channels[layout.TILT.topic], log_times, tilt, publish)
+        self._transforms(time_ns, board_angle, log_times, host_ns)
+        self.last_acc_angle = float(acc_angle[-1])
+        self.last_board_angle = float(board_angle[-1])
+
+    def _store_frames(self, batch: Batch, lo: int, hi: int) -> None:
+        """The lossless store: SAMPLE frames lo..hi as received, batched per boot."""
+        time_ns = batch.samples.device_time_ns[lo:hi]
+        boot = int(batch.samples.boot[lo])
+        if boot != self._pending_boot:
             self._flush_frames()
-        self._pending_boot = int(boots[-1])
+        self._pending_boot = boot
         size = bp.SAMPLE_FRAME_SIZE
-        self._pending_frames.append(block.frames[lo * size : hi * size])
+        self._pending_frames.append(batch.frames[lo * size : hi * size])
         self._pending_times.append(time_ns - self._first_time_ns)
         self._pending_count += hi - lo
         self.samples_written += hi - lo
         self._last_time_ns = int(time_ns[-1])
-        self.last_acc_angle = float(acc_angle[-1])
-        self.last_board_angle = float(block.angle[hi - 1])
         if self._pending_count >= layout.FRAME_BATCH_MAX:
             self._flush_frames()
-
-    def _integrate_gyro(self, time_ns, boots, acc_angle, rate) -> np.ndarray:
-        """Host-side gyro angle: starts at the first accelerometer angle of each boot."""
-        out = np.empty(len(time_ns))
-        start = 0
-        n = len(time_ns)
-        while start < n:
-            boot = int(boots[start])
-            end = start + int(np.searchsorted(boots[start:], boot, side="right"))
-            if boot != self._gyro_boot or self._gyro_angle is None:
-                self._gyro_boot = boot
-                self._gyro_angle = float(acc_angle[start])
-                prev_ns = int(time_ns[start])
-            else:
-                prev_ns = self._gyro_prev_ns
-            t = time_ns[start:end]
-            dt = np.diff(t, prepend=prev_ns) * 1e-9
-            seg = self._gyro_angle + np.cumsum(rate[start:end] * dt)
-            out[start:end] = seg
-            self._gyro_angle = float(seg[-1])
-            self._gyro_prev_ns = int(t[-1])
-            start = end
-        return out
 
     def _transforms(self, time_ns, board_angle, log_times, host_ns) -> None:
         step = 1_000_000_000 // layout.TRANSFORM_RATE_HZ
@@ -291,10 +278,10 @@ class RecordingWriter:
             return
         if self.limit_s is not None:  # like the samples: none past the end of the recording
             end = self._first_time_ns + self.limit_s * 1e9
-            records = [r for r in records if r.time_ns <= end]
+            records = [r for r in records if r.device_time_ns <= end]
             if not records:
                 return
-        time_ns = np.array([r.time_ns for r in records], dtype=np.int64)
+        time_ns = np.array([r.device_time_ns for r in records], dtype=np.int64)
         self._mcap.add_messages(
             self._channels[layout.TRUTH.topic],
             (time_ns - self._first_time_ns + self._offset_ns).tolist(),
@@ -305,17 +292,21 @@ class RecordingWriter:
             ),
             [host_ns] * len(records),
         )
-        encode = self._truth_encoder.truth
-        self._pending_truth.extend(
-            bytes(encode(r.seq, r.t_us, r.angle_deg, r.rate_dps)) for r in records
+        self._pending_truth.append(
+            pack_truth_frames(
+                [r.seq for r in records],
+                [r.t_us for r in records],
+                [r.angle_deg for r in records],
+                [r.rate_dps for r in records],
+            )
         )
         self._pending_truth_times.extend((time_ns - self._first_time_ns).tolist())
 
     def _status(self, record: Status, host_ns: int) -> None:
-        values = {"device_time_s": float(self.device_seconds(record.time_ns))}
+        values = {"device_time_s": float(self.device_seconds(record.device_time_ns))}
         values.update({k: getattr(record, k) for k in bp.STATUS_FIELDS[1:]})
         self._write_plain(
-            layout.BOARD_STATUS, self._log_time(record.time_ns, host_ns), values, host_ns
+            layout.BOARD_STATUS, self._log_time(record.device_time_ns, host_ns), values, host_ns
         )
 
     def _write_plain(self, topic, log_time: int, values: dict, host_ns: int) -> None:
@@ -355,13 +346,7 @@ class RecordingWriter:
             "elapsed_s": elapsed_s,
             "samples": self.samples_written,
             "sample_rate_hz": rate_hz,
-            "frames_ok": stats.frames_ok,
-            "frames_lost": stats.frames_lost,
-            "crc_errors": stats.crc_failures,
-            "bytes_discarded": stats.bytes_discarded,
-            "text_lines": stats.text_lines,
-            "resets": stats.resets,
-            "bytes_received": stats.bytes_in,
+            **{name: getattr(stats, name) for name in LINK_COUNTERS},
             "loss_percent": stats.loss_percent,
         }
         self._write_plain(layout.LINK, self._host_log_time(host_ns), values, host_ns)
@@ -438,7 +423,7 @@ def _looks_like_error(text: str) -> bool:
     return text.startswith("Traceback") or "Error:" in text or text.startswith("  File ")
 
 
-def _write_error(path: Path, err: OSError) -> TiltlogError:
+def _write_error(path: Path, err: OSError) -> OutputError:
     import errno
 
     if err.errno == errno.ENOSPC:
@@ -446,4 +431,4 @@ def _write_error(path: Path, err: OSError) -> TiltlogError:
             f"The disk is full; recording stopped and {path} holds everything up to the last "
             "second before it filled. Free some space before recording again."
         )
-    return TiltlogError(f"Writing {path} failed: {err.strerror or err}.")
+    return OutputError(f"Writing {path} failed: {err.strerror or err}.")

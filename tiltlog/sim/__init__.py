@@ -12,10 +12,8 @@ from tiltlog.sim.scenarios import (
     SCENARIO_NAMES,
     Hold,
     Scenario,
-    ScenarioError,
     make_scenario,
     scenario_options,
-    wrap_deg,
 )
 from tiltlog.sim.sensor_model import (
     FIRMWARE_DEFAULT_CONFIG,
@@ -38,7 +36,6 @@ __all__ = [
     "Hold",
     "MotionTruth",
     "Scenario",
-    "ScenarioError",
     "SensorModel",
     "SensorParams",
     "SimulatedHardware",
@@ -49,5 +46,4 @@ __all__ = [
     "static_acc_angle_std_deg",
     "ticks_add",
     "ticks_diff",
-    "wrap_deg",
 ]

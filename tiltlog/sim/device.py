@@ -30,7 +30,6 @@ import math
 import struct
 import threading
 import time
-from binascii import crc32
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -41,12 +40,13 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import config as fwconfig
 from tiltlog.firmware.main import Firmware
 from tiltlog.sim.clock import TICKS_PERIOD, VirtualClock, ticks_add, ticks_diff
-from tiltlog.sim.faults import Counter, FaultCounts, LinkInjector
+from tiltlog.sim.faults import Counter, FaultCounts, FaultPlan, LinkInjector
 from tiltlog.sim.hardware import build_hardware
 from tiltlog.sim.i2c_bus import EioSchedule
 from tiltlog.sim.scenarios import Scenario, make_scenario
 from tiltlog.sim.sensor_model import MotionTruth, SensorParams
 from tiltlog.sim.url import SimOptions
+from tiltlog.wire.columns import TRUTH_FRAME_SIZE, pack_truth_frames
 
 # What pyserial's posix port raises when the USB device goes away under it.
 READ_DISCONNECTED = (
@@ -63,50 +63,13 @@ _HALF = TICKS_PERIOD // 2
 _SFS = bp.SAMPLE_FRAME_SIZE
 _SAMPLE = bp.SAMPLE
 _unpack_seq_t = struct.Struct("<HI").unpack_from
-_CTRL_C = 3
 
+_TRUTH_BLANK = bytes(TRUTH_FRAME_SIZE)  # a TRUTH frame's place, filled in by _resolve_truth
 _REPL_BANNER = (
     b"MicroPython v1.24.1 on 2024-11-29; Raspberry Pi Pico with RP2040\r\n"
     b'Type "help()" for more information.\r\n'
     b">>> "
 )
-
-
-# TRUTH frames in bulk: the same bytes as bp.Encoder().truth(seq, t_us, angle, rate), built
-# as numpy rows, since one Encoder call per sample would be a quarter of the loop's time.
-# The layout is derived from the protocol module's formats (and a test compares the bytes).
-_TRUTH_FRAME_SIZE = bp.OVERHEAD + bp.TRUTH_SIZE
-_TRUTH_ROW = np.dtype(
-    [
-        ("sync", "S2"),
-        ("len", "u1"),
-        ("type", "u1"),
-        ("seq", "<u2"),
-        ("t_us", "<u4"),
-        ("angle", "<f4"),
-        ("rate", "<f4"),
-        ("crc", "<u4"),
-    ]
-)
-assert bp.HEADER_FMT == "<BBH" and bp.TRUTH_FMT == "<Iff"
-assert _TRUTH_ROW.itemsize == _TRUTH_FRAME_SIZE
-_TRUTH_BLANK = bytes(_TRUTH_FRAME_SIZE)
-
-
-def pack_truth_frames(seq, t_us, angle_deg, rate_dps) -> bytes:
-    """TRUTH frames for the given columns, back to back."""
-    rows = np.empty(len(seq), dtype=_TRUTH_ROW)
-    rows["sync"] = bp.SYNC
-    rows["len"] = bp.TRUTH_SIZE
-    rows["type"] = bp.TRUTH
-    rows["seq"] = seq
-    rows["t_us"] = t_us
-    rows["angle"] = angle_deg
-    rows["rate"] = rate_dps
-    view = memoryview(rows.tobytes())
-    size = _TRUTH_FRAME_SIZE
-    rows["crc"] = [crc32(view[i + 2 : i + size - bp.CRC_SIZE]) for i in range(0, len(view), size)]
-    return rows.tobytes()
 
 
 @dataclass(frozen=True)
@@ -142,10 +105,6 @@ class BoardClock:
     def restart(self) -> None:
         """A reset: the RP2040's timer starts again from 0 now."""
         self.offset_us = -(self.clock.now_ns() // 1_000)
-
-    def now_us(self) -> int:
-        """ticks_us() as it stands, without the cost of a call."""
-        return (self.offset_us + self.clock._now_ns // 1_000) & _MASK
 
     # The hot path reads the VirtualClock's counter directly (same package): a method call
     # per ticks_us() would be a tenth of the whole loop's time.
@@ -198,6 +157,35 @@ class _BoardPort:
         self.read = read
 
 
+def _eio_schedule(plan: FaultPlan, seed: int) -> EioSchedule | None:
+    """When the I2C bus fails (faults eio, eio_burst, eio_at), or None for a sound bus."""
+    if not plan.any_eio:
+        return None
+    return EioSchedule(
+        windows=tuple((t, t + d) for t, d in plan.eio_windows),
+        bursts_per_s=plan.eio_per_s,
+        burst_s=plan.eio_burst_s,
+        seed=seed,
+    )
+
+
+def _scheduled_events(plan: FaultPlan) -> list[tuple[int, str, float]]:
+    """(virtual ns, what, how long) of the resets, stalls and the pulled cable, in time order."""
+    events = [(round(t * 1e9), "reset", 0.0) for t in plan.resets_s]
+    events += [(round(t * 1e9), "stall", d) for t, d in plan.stalls]
+    if plan.unplug_s is not None:
+        events.append((round(plan.unplug_s * 1e9), "unplug", 0.0))
+    return sorted(events)
+
+
+def _firmware_config(options: SimOptions) -> dict | None:
+    """The config.py settings the URL overrides (the board's defaults otherwise)."""
+    config = {"sample_rate_hz": options.rate_hz} if options.rate_hz else {}
+    if options.gyro_axis is not None:
+        config["gyro_axis"] = options.gyro_axis  # e.g. the study's Exp 5 wrong axis
+    return config or None
+
+
 class SimulatedDevice:
     """A board running the firmware against the emulated sensor; host side: a byte pipe."""
 
@@ -216,23 +204,12 @@ class SimulatedDevice:
         self.scenario: Scenario = replace(
             scenario, motion=_HeldAfterEnd(scenario.motion, scenario.duration_s)
         )
-        eio = None
-        if plan.any_eio:
-            eio = EioSchedule(
-                windows=tuple((t, t + d) for t, d in plan.eio_windows),
-                bursts_per_s=plan.eio_per_s,
-                burst_s=plan.eio_burst_s,
-                seed=seed,
-            )
-        self.hardware = build_hardware(self.scenario, params=params, eio=eio)
+        self.hardware = build_hardware(self.scenario, params=params, eio=_eio_schedule(plan, seed))
         self._phys = self.hardware.clock
         self.board_clock = BoardClock(self._phys, start_us=options.ticks_start)
         self._i2c = _ReadTimer(self.hardware.i2c, self._phys)
         self._port = _BoardPort(self._board_write, self._board_read)
-        fw_config = {"sample_rate_hz": options.rate_hz} if options.rate_hz else {}
-        if options.gyro_axis is not None:
-            fw_config["gyro_axis"] = options.gyro_axis  # e.g. the study's Exp 5 wrong axis
-        self._fw_config = fw_config or None
+        self._fw_config = _firmware_config(options)
         self._uid = b"SIM" + struct.pack(">I", seed & 0xFFFFFFFF) + b"\x00"
 
         self._counts = Counter()
@@ -247,11 +224,7 @@ class SimulatedDevice:
         self._truth_ns: list[int] = []
         self._truth_fixed: dict[int, tuple[int, int]] = {}  # index -> seq, t_us when damaged
 
-        events = [(round(t * 1e9), "reset", 0.0) for t in plan.resets_s]
-        events += [(round(t * 1e9), "stall", d) for t, d in plan.stalls]
-        if plan.unplug_s is not None:
-            events.append((round(plan.unplug_s * 1e9), "unplug", 0.0))
-        self._events = sorted(events)
+        self._events = _scheduled_events(plan)
         self._event_ns = self._events[0][0] if self._events else math.inf
         self._stalled = False
         self._stall_end_ns = 0
@@ -293,10 +266,6 @@ class SimulatedDevice:
         return self._max_speed and (
             self._frozen or self.firmware is None or not self.firmware.running
         )
-
-    @property
-    def realtime(self) -> bool:
-        return not self._max_speed
 
     # -- host side ---------------------------------------------------------------------------
 
@@ -528,13 +497,9 @@ class SimulatedDevice:
         if not data:
             return None
         chunk = bytes(data[:_BOARD_INPUT_CHUNK])
-        if _CTRL_C in chunk:
-            prev = self._last_in
-            for i, byte in enumerate(chunk):
-                if byte == _CTRL_C and prev == _CTRL_C:
-                    chunk = chunk[: i + 1]
-                    break
-                prev = byte
+        end = bp.after_ctrl_c_twice(chunk, self._last_in)
+        if end >= 0:
+            chunk = chunk[:end]
         self._last_in = chunk[-1]
         del data[: len(chunk)]
         return chunk
@@ -560,7 +525,7 @@ class SimulatedDevice:
             t_us[i] = t
         truth = self.scenario.truth(np.array(self._truth_ns, dtype=float) * 1e-9)
         frames = pack_truth_frames(seq, t_us, truth.angle_deg, truth.rate_dps)
-        size = _TRUTH_FRAME_SIZE
+        size = TRUTH_FRAME_SIZE
         for i, p in enumerate(pos):
             out[p : p + size] = frames[i * size : (i + 1) * size]
         pos.clear()

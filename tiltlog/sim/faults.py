@@ -28,12 +28,8 @@ import math
 import random
 from dataclasses import dataclass, fields
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import FaultSpecError
 from tiltlog.firmware import binary_protocol as bp
-
-
-class FaultSpecError(TiltlogError, ValueError):
-    """A ``faults=`` item the simulator does not understand."""
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import ScenarioError
 from tiltlog.sim.sensor_model import MotionTruth
 
 Truth = MotionTruth
-
-
-class ScenarioError(TiltlogError):
-    """A scenario name, option or data file the simulator cannot use."""
 
 
 @dataclass(frozen=True)
@@ -34,11 +30,6 @@ class Hold:
     start_s: float
     end_s: float
     angle_deg: float
-
-
-def wrap_deg(angle_deg: np.ndarray | float) -> np.ndarray | float:
-    """Wrap to [-180, 180), the range ``atan2`` reports."""
-    return (np.asarray(angle_deg) + 180.0) % 360.0 - 180.0
 
 
 # -- motions ---------------------------------------------------------------------------------

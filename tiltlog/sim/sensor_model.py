@@ -26,7 +26,6 @@ import numpy as np
 from tiltlog.sim.lowpass import first_order_lowpass, lowpass_coefficient
 
 STANDARD_GRAVITY = 9.80665  # m/s², the g the accelerometer's LSB/g is specified against
-CHANNELS = ("ax", "ay", "az", "temp", "gx", "gy", "gz")
 TEMP_LSB_PER_C = 340.0  # RM 4.18: Temperature in °C = TEMP_OUT / 340 + 36.53
 TEMP_OFFSET_C = 36.53
 

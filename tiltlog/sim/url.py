@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from urllib.parse import parse_qsl, urlsplit
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import SimUrlError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.sim.clock import TICKS_PERIOD
 from tiltlog.sim.faults import FaultPlan, parse_faults
@@ -21,10 +21,6 @@ from tiltlog.sim.scenarios import make_scenario
 
 SCHEME = "sim"
 DEVICE_OPTIONS = ("rate", "speed", "faults", "ticks_start", "gyro_axis")
-
-
-class SimUrlError(TiltlogError, ValueError):
-    """A sim:// URL the simulator cannot use."""
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,6 @@ class DeviceClock:
         self._base_ns = 0  # time_ns of this boot's origin
         self._last_ns: int | None = None  # the last time_ns handed out, any boot
 
-    @property
-    def last_ns(self) -> int | None:
-        return self._last_ns
-
     def set_period(self, ticks_period: int) -> None:
         """Adopt the board's reported period; a nonsense value is ignored, not trusted."""
         if 1 <= ticks_period <= _MAX_PERIOD:
@@ -106,3 +102,12 @@ class DeviceClock:
             self._base_ns = self._last_ns + max(t_us, 1) * _NS_PER_US
             self._us = 0
         self.last_t = t_us
+
+
+def boot_spans(boot: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) index of each board boot's run of samples, in order (boot is per sample)."""
+    boot = np.asarray(boot)
+    if len(boot) == 0:
+        return []
+    edges = np.concatenate(([0], np.flatnonzero(np.diff(boot)) + 1, [len(boot)])).tolist()
+    return list(zip(edges[:-1], edges[1:]))

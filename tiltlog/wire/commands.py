@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from tiltlog.firmware import binary_protocol as bp
 
-_CTRL_C_TWICE = b"\x03\x03"
-
 
 class CommandEncoder:
     def __init__(self) -> None:
@@ -20,7 +18,7 @@ class CommandEncoder:
         while True:
             seq = self._encoder.seq
             frame = bytes(self._encoder.command(cmd_type, fmt, *values))
-            if _CTRL_C_TWICE not in frame:
+            if bp.after_ctrl_c_twice(frame, -1) < 0:
                 return seq, frame
 
     def start(self):

@@ -2,13 +2,15 @@
 
 Feed it whatever the port returned; each ``feed()`` returns a ``Batch``:
 
-* ``batch.samples`` — every valid SAMPLE frame of the chunk as numpy columns (``SampleBlock``:
-  seq, t_us, raw counts, on-board angle, unwrapped device ``time_ns``, ``boot`` index) plus the
-  raw frame bytes, decoded in bulk (tiltlog.wire.columns), never one Python object per sample;
+* ``batch.samples`` — every valid SAMPLE frame of the chunk as numpy columns (``Samples``:
+  seq, t_us, raw counts, the board's angle, unwrapped ``device_time_ns``, ``boot`` index),
+  decoded in bulk (tiltlog.wire.columns), never one Python object per sample, and
+  ``batch.frames``, those frames' bytes;
 * ``batch.events`` — the rest, in stream order, as ``(index, record)`` pairs: ``index`` is the
   number of this batch's samples that came before the record. Records are ``Hello``,
   ``Status``, ``Ack``, ``Error``, ``Log``, ``Truth``, ``TextLine``, ``Reset`` and ``Frame``
-  (a CRC-valid frame of unknown type or with a payload too short for its type);
+  (a CRC-valid frame of unknown type or with a payload too short for its type), all in
+  tiltlog.wire.records;
 * ``batch.stats`` — a ``LinkStats`` snapshot of the running counters.
 
 A recorder's loop::
@@ -16,7 +18,7 @@ A recorder's loop::
     dec = StreamDecoder()
     while running:
         batch = dec.feed(port.read(port.in_waiting or 1), now_ns=time.monotonic_ns())
-        s = batch.samples                       # s.time_ns, s.raw[:, 0], s.angle, s.boot ...
+        s = batch.samples                       # s.device_time_ns, s.raw[:, 0], s.boot ...
         write_samples(s)                        # whole columns at once
         for index, rec in batch.events:         # index: samples of this batch before rec
             if isinstance(rec, TextLine):
@@ -47,9 +49,9 @@ that seq was exactly the one expected: a HELLO answering CMD_GET_INFO at the wra
 that HELLO was lost, as a SAMPLE/STATUS whose seq is below ``RESTART_SEQ_WINDOW`` while the
 device clock stepped backwards (ticks_diff < 0); the frames of the new boot before it
 (0 .. seq-1) count as lost. Each reset emits a ``Reset`` event, bumps ``boot`` and restarts
-the clock unwrap; the unwrapped ``time_ns`` keeps increasing across boots (the new boot
+the clock unwrap; the unwrapped ``device_time_ns`` keeps increasing across boots (the new boot
 starts after the previous boot's last time by its own first t_us), so a recording can use
-``time_ns`` as one monotonic axis and ``boot`` to tell stretches apart; to map onto
+``device_time_ns`` as one monotonic axis and ``boot`` to tell stretches apart; to map onto
 wall-clock time, pair ``Reset`` events with the host time of the batch they came in. The
 first HELLO of a decoder that has seen no frame yet starts boot 0 and is not a reset. Not
 detectable: a reset whose HELLO was lost and whose clock happens to look forward (the old
@@ -71,16 +73,31 @@ from typing import Any
 import numpy as np
 
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.wire import columns as bulk
+from tiltlog.wire import columns
 from tiltlog.wire.clock import DeviceClock
+from tiltlog.wire.columns import Samples
+from tiltlog.wire.records import (
+    Ack,
+    Batch,
+    Error,
+    Frame,
+    Hello,
+    LinkStats,
+    Log,
+    Record,
+    Reset,
+    Status,
+    TextLine,
+    Truth,
+)
 
 RESTART_SEQ_WINDOW = 1024  # a sequence "restarted near 0" after a reset whose HELLO was lost
 DEFAULT_MAX_LINE = 1024  # bytes; a longer run without \n is cut into lines of this size
 DEFAULT_LINE_TIMEOUT_NS = 500_000_000  # a partial line older than this is flushed
 
 _SYNC = bp.SYNC
-_SAMPLE_HEAD = bulk.SAMPLE_HEAD
-_RESIDUE = bulk.CRC_RESIDUE
+_SAMPLE_HEAD = columns.SAMPLE_HEAD
+_RESIDUE = columns.CRC_RESIDUE
 _SFS = bp.SAMPLE_FRAME_SIZE
 _SEQ_MOD = bp.SEQ_MODULO
 # Fast path block sizes, in SAMPLE frames: headers are checked _HEAD_BLOCK at a time (C-level
@@ -89,140 +106,6 @@ _HEAD_BLOCK = 512
 _CRC_BLOCK = 24
 # Bytes that never occur in REPL text (BS, TAB, CR, ESC and Ctrl-D do; \n is the separator).
 _NOT_TEXT = re.compile(rb"[\x00-\x03\x05-\x07\x0a-\x0c\x0e-\x1a\x1c-\x1f\x7f]")
-_STATUS_KEYS = bp.STATUS_FIELDS[1:]  # t_us is a field of its own
-
-
-# ---------------------------------------------------------------------------- records
-
-
-@dataclass(frozen=True, slots=True)
-class Hello:
-    seq: int
-    info: MappingProxyType  # bp.HELLO_FIELDS -> value (uid as bytes)
-
-
-@dataclass(frozen=True, slots=True)
-class Status:
-    seq: int
-    t_us: int
-    time_ns: int
-    boot: int
-    uptime_ms: int
-    samples: int
-    overruns: int
-    i2c_errors: int
-    dropped: int
-    loop_max_us: int
-
-
-@dataclass(frozen=True, slots=True)
-class Ack:
-    seq: int
-    cmd_type: int
-    cmd_seq: int
-
-
-@dataclass(frozen=True, slots=True)
-class Error:
-    seq: int
-    cmd_type: int
-    cmd_seq: int
-    code: int
-    message: str
-
-
-@dataclass(frozen=True, slots=True)
-class Log:
-    seq: int
-    level: int
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Truth:
-    seq: int  # the seq of the SAMPLE it describes
-    t_us: int
-    time_ns: int
-    boot: int
-    angle_deg: float
-    rate_dps: float
-
-
-@dataclass(frozen=True, slots=True)
-class TextLine:
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class Reset:
-    boot: int  # the new boot index
-    reason: str  # "hello" or "clock" (seq restarted while the device clock went backwards)
-    seq: int  # seq of the frame that revealed it
-
-
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """A CRC-valid frame this host cannot interpret (unknown type, or payload too short)."""
-
-    type: int
-    seq: int
-    payload: bytes
-
-
-Record = Hello | Status | Ack | Error | Log | Truth | TextLine | Reset | Frame
-
-
-@dataclass(frozen=True, slots=True)
-class SampleBlock:
-    """The SAMPLE frames of one batch, as columns (row i = i-th sample of the batch)."""
-
-    seq: np.ndarray  # uint16
-    t_us: np.ndarray  # uint32, raw device ticks_us (wraps)
-    raw: np.ndarray  # int16 (n, 7): bp.RAW_FIELDS
-    angle: np.ndarray  # float32, degrees
-    time_ns: np.ndarray  # int64, unwrapped device time, monotonic across boots
-    boot: np.ndarray  # int32, boot index of each sample
-    frames: bytes  # the validated frames themselves, n * bp.SAMPLE_FRAME_SIZE bytes
-
-    def __len__(self) -> int:
-        return len(self.seq)
-
-
-@dataclass(frozen=True, slots=True)
-class LinkStats:
-    """Running counters of one decoder. Bytes add up:
-    bytes_in == bytes_frames + bytes_text + bytes_discarded + bytes_pending."""
-
-    bytes_in: int
-    bytes_frames: int  # inside valid frames
-    bytes_text: int  # in kept text lines, separators included
-    bytes_discarded: int  # neither: garbage and the bytes of corrupt frames
-    bytes_pending: int  # held back: a frame not yet complete, a partial line
-    frames_ok: int
-    frames_by_type: MappingProxyType  # type -> count of valid frames
-    crc_failures: int  # candidate frames (sync + whole length) rejected by the CRC
-    frames_truncated: int  # candidates cut off by finish()
-    frames_malformed: int  # CRC-valid, known type, payload too short (reported as Frame)
-    text_lines: int
-    lines_discarded: int
-    seq_gaps: int
-    frames_lost: int  # sum of the sequence gaps
-    resets: int
-    boot: int  # current boot index
-    ticks_period: int
-
-    @property
-    def loss_percent(self) -> float:
-        """Frames missing from the sequence, as a share of the frames the board numbered."""
-        expected = self.frames_ok + self.frames_lost
-        return 100.0 * self.frames_lost / expected if expected else 0.0
-
-
-@dataclass(frozen=True, slots=True)
-class Batch:
-    samples: SampleBlock
-    events: tuple[tuple[int, Record], ...]
-    stats: LinkStats
 
 
 # ---------------------------------------------------------------------------- decoder
@@ -230,16 +113,16 @@ class Batch:
 
 @dataclass
 class _Counters:
-    bytes_in: int = 0
+    bytes_received: int = 0
     bytes_frames: int = 0
     bytes_text: int = 0
     bytes_discarded: int = 0
-    crc_failures: int = 0
+    crc_errors: int = 0
     frames_truncated: int = 0
     frames_malformed: int = 0
     text_lines: int = 0
     lines_discarded: int = 0
-    seq_gaps: int = 0
+    sequence_gaps: int = 0
     frames_lost: int = 0
     resets: int = 0
     by_type: dict[int, int] = field(default_factory=dict)
@@ -282,7 +165,7 @@ class StreamDecoder:
             if data:
                 self._last_data_ns = now_ns
         if data:
-            self._c.bytes_in += len(data)
+            self._c.bytes_received += len(data)
             self._scan(self._pending + data if self._pending else data, final=False)
         return self._batch()
 
@@ -302,19 +185,19 @@ class StreamDecoder:
     def stats(self) -> LinkStats:
         c = self._c
         return LinkStats(
-            bytes_in=c.bytes_in,
+            bytes_received=c.bytes_received,
             bytes_frames=c.bytes_frames,
             bytes_text=c.bytes_text,
             bytes_discarded=c.bytes_discarded,
             bytes_pending=len(self._pending) + len(self._line),
             frames_ok=sum(c.by_type.values()),
             frames_by_type=MappingProxyType(dict(c.by_type)),
-            crc_failures=c.crc_failures,
+            crc_errors=c.crc_errors,
             frames_truncated=c.frames_truncated,
             frames_malformed=c.frames_malformed,
             text_lines=c.text_lines,
             lines_discarded=c.lines_discarded,
-            seq_gaps=c.seq_gaps,
+            sequence_gaps=c.sequence_gaps,
             frames_lost=c.frames_lost,
             resets=c.resets,
             boot=self._clock.boot,
@@ -346,28 +229,18 @@ class StreamDecoder:
                 # headers comes from C-level strided slices; then one crc32 per frame.
                 q, bad = _sample_run(buf, mv, p, n)
                 if q > p:
-                    if mark < p:
-                        self._text(mv[mark:p])
-                    if self._line:
-                        self._end_line(terminated=False)
+                    self._text_before_frame(mv, mark, p)
                     out += mv[p:q]
                     c.bytes_frames += q - p
                     pos = mark = q
                 if bad:  # the frame at q has a SAMPLE header, is whole, and failed its CRC
-                    c.crc_failures += 1
+                    c.crc_errors += 1
                     pos = q + 1
                     continue
                 if q > p:
                     continue
-            if p + 3 > n:
-                if not final:
-                    wait = p
-                    break
-                c.frames_truncated += 1
-                pos = p + 1
-                continue
-            length = bp.OVERHEAD + buf[p + 2]
-            if p + length > n:
+            length = bp.OVERHEAD + buf[p + 2] if p + 3 <= n else bp.MAX_FRAME + 1
+            if p + length > n:  # the candidate is not whole yet
                 if not final:
                     wait = p
                     break
@@ -375,13 +248,10 @@ class StreamDecoder:
                 pos = p + 1
                 continue
             if crc32(mv[p + 2 : p + length]) != _RESIDUE:
-                c.crc_failures += 1
+                c.crc_errors += 1
                 pos = p + 1
                 continue
-            if mark < p:
-                self._text(mv[mark:p])
-            if self._line:
-                self._end_line(terminated=False)
+            self._text_before_frame(mv, mark, p)
             ftype = buf[p + 3]
             if ftype == bp.SAMPLE and length == _SFS:  # (the fast path takes these first)
                 out += mv[p : p + length]
@@ -400,6 +270,13 @@ class StreamDecoder:
         mv.release()
 
     # -- text ----------------------------------------------------------------
+
+    def _text_before_frame(self, mv: memoryview, mark: int, p: int) -> None:
+        """The bytes from mark up to a valid frame at p are text; the frame ends any line."""
+        if mark < p:
+            self._text(mv[mark:p])
+        if self._line:
+            self._end_line(terminated=False)
 
     def _text(self, seg: memoryview) -> None:
         """Non-frame bytes, in stream order: split into lines of at most max_line bytes."""
@@ -447,10 +324,10 @@ class StreamDecoder:
         frames = bytes(self._out)
         self._out.clear()
         raw_events, self._raw = self._raw, []
-        cols = bulk.decode_samples(frames)
-        n = len(cols.seq)
-        seq = cols.seq
-        t = cols.t_us.astype(np.int64)
+        rec = columns.records(frames)
+        n = len(rec)
+        seq = np.ascontiguousarray(rec["seq"], dtype=np.uint16)
+        t = rec["t_us"].astype(np.int64)
         time_ns = np.empty(n, dtype=np.int64)
         boot = np.empty(n, dtype=np.int32)
         events: list[tuple[int, Record]] = []
@@ -469,8 +346,8 @@ class StreamDecoder:
             self._clocked(seq, t, done, n, time_ns, boot, events)
         if n:
             self._c.by_type[bp.SAMPLE] = self._c.by_type.get(bp.SAMPLE, 0) + n
-        samples = SampleBlock(cols.seq, cols.t_us, cols.raw, cols.angle, time_ns, boot, frames)
-        return Batch(samples, tuple(events), self.stats)
+        samples = Samples.from_records(rec, time_ns, boot)
+        return Batch(samples, frames, tuple(events), self.stats)
 
     def _record(self, index: int, ftype: int, seq: int, payload: bytes, events: list) -> Record:
         size = len(payload)
@@ -518,7 +395,7 @@ class StreamDecoder:
     def _seq_step(self, seq: int) -> None:
         expected = self._expected
         if expected is not None and seq != expected:
-            self._c.seq_gaps += 1
+            self._c.sequence_gaps += 1
             self._c.frames_lost += (seq - expected) % _SEQ_MOD
         self._expected = (seq + 1) % _SEQ_MOD
         self._seen_frame = True
@@ -546,20 +423,20 @@ class StreamDecoder:
                 gap = self._expected is not None and first != self._expected
                 self._new_boot("clock", first, a if index0 is None else index0, events)
                 if gap and first:
-                    c.seq_gaps += 1
+                    c.sequence_gaps += 1
                     c.frames_lost += first
                 self._expected = first
                 continue
             end = a + r
             if self._expected is not None and first != self._expected:
-                c.seq_gaps += 1
+                c.sequence_gaps += 1
                 c.frames_lost += (first - self._expected) % _SEQ_MOD
             if r > 1:
                 step = s[1:r] - s[: r - 1]  # uint16: 65535 -> 0 is a step of 1
                 jumps = step != 1
                 if jumps.any():
                     lost = step[jumps] - np.uint16(1)
-                    c.seq_gaps += len(lost)
+                    c.sequence_gaps += len(lost)
                     c.frames_lost += int(lost.sum(dtype=np.int64))
             self._expected = (int(s[r - 1]) + 1) % _SEQ_MOD
             self._seen_frame = True
@@ -570,7 +447,7 @@ class StreamDecoder:
     def __repr__(self) -> str:
         s = self.stats
         return (
-            f"StreamDecoder(frames_ok={s.frames_ok}, crc_failures={s.crc_failures}, "
+            f"StreamDecoder(frames_ok={s.frames_ok}, crc_errors={s.crc_errors}, "
             f"boot={s.boot}, buffered={self.buffered_bytes})"
         )
 
@@ -616,12 +493,6 @@ def merge_batches(batches: list[Batch]) -> Batch:
     for batch in batches:
         events.extend((index + offset, rec) for index, rec in batch.events)
         offset += len(batch.samples)
-    parts = [b.samples for b in batches]
-    samples = SampleBlock(
-        *(
-            np.concatenate([getattr(p, name) for p in parts])
-            for name in ("seq", "t_us", "raw", "angle", "time_ns", "boot")
-        ),
-        frames=b"".join(p.frames for p in parts),
-    )
-    return Batch(samples, tuple(events), batches[-1].stats)
+    samples = Samples.concatenate([b.samples for b in batches])
+    frames = b"".join(b.frames for b in batches)
+    return Batch(samples, frames, tuple(events), batches[-1].stats)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import BoardError, RecordingError
 from tiltlog.firmware import binary_protocol as bp
 
 AXES = "xyz"
@@ -44,7 +44,7 @@ class DeviceInfo:
         """From binary_protocol.unpack_hello()'s dict; refuses a protocol newer than ours."""
         version = hello["protocol_version"]
         if version > bp.PROTOCOL_VERSION:
-            raise TiltlogError(
+            raise BoardError(
                 f"The board speaks tiltlog protocol version {version}, newer than this "
                 f"tiltlog's version {bp.PROTOCOL_VERSION}; upgrade tiltlog "
                 "(pip install -U tiltlog) or flash the matching firmware."
@@ -86,7 +86,7 @@ class DeviceInfo:
                 else:
                     values[f.name] = int(text)
         except (KeyError, ValueError) as err:
-            raise TiltlogError(
+            raise RecordingError(
                 f"The recording's device metadata is incomplete or damaged ({err}); "
                 "it was not written by tiltlog record, or the file is corrupt."
             ) from err

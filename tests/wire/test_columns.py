@@ -17,6 +17,11 @@ sample_args = st.tuples(
 )
 
 
+def decode(buf):
+    rec = bulk.records(buf)
+    return bulk.Samples.from_records(rec, np.zeros(len(rec)), np.zeros(len(rec)))
+
+
 def encode(rows):
     enc = bp.Encoder()
     enc.seq = 65000  # cross the u16 wrap too
@@ -27,7 +32,7 @@ def encode(rows):
 @given(st.lists(sample_args, max_size=50))
 def test_decode_matches_unpack_sample(rows):
     buf = encode(rows)
-    cols = bulk.decode_samples(buf)
+    cols = decode(buf)
     size = bp.SAMPLE_FRAME_SIZE
     for k, (t_us, raw, angle) in enumerate(rows):
         frame = buf[k * size : (k + 1) * size]
@@ -35,7 +40,7 @@ def test_decode_matches_unpack_sample(rows):
         assert cols.t_us[k] == want_t == t_us
         assert tuple(cols.raw[k].tolist()) == want_raw
         assert cols.raw[k].astype(">i2").tobytes() == raw
-        assert cols.angle[k] == np.float32(want_angle) == np.float32(angle)
+        assert cols.board_angle[k] == np.float32(want_angle) == np.float32(angle)
         assert cols.seq[k] == bp.frame_header(frame, 0)[1]
     assert cols.raw.dtype == np.int16 and cols.raw.flags.c_contiguous
     assert bulk.validate(buf).all()
@@ -70,11 +75,11 @@ def test_validator_flags_exactly_the_damaged_frames(rows, data):
 
 def test_partial_frame_buffer_is_refused():
     with pytest.raises(ValueError, match="whole number"):
-        bulk.decode_samples(b"\x00" * (bp.SAMPLE_FRAME_SIZE + 1))
+        bulk.records(b"\x00" * (bp.SAMPLE_FRAME_SIZE + 1))
     with pytest.raises(ValueError, match="whole number"):
         bulk.check_crc(b"\x00" * 5)
 
 
 def test_empty_buffer_gives_empty_columns():
-    cols = bulk.decode_samples(b"")
+    cols = decode(b"")
     assert len(cols.seq) == 0 and cols.raw.shape == (0, len(bp.RAW_FIELDS))

@@ -98,7 +98,7 @@ def reference(data: bytes, max_line: int = MAX_LINE):
 
 def decoded_items(batch):
     """The same items from the decoder's batch, frames re-identified by their bytes."""
-    items, sample_frames = [], batch.samples.frames
+    items, sample_frames = [], batch.frames
     done = 0
 
     def samples_until(index):
@@ -255,7 +255,8 @@ def streams(draw):
         elif corruption == "insert":  # inside the frame: before its sync it would be garbage
             # (and an A5 put right after the first A5 is just that: garbage before an intact frame)
             at = max(1, at)
-            data.insert(at, draw(st.integers(0, 255).filter(lambda v: at > 1 or v != bp.SYNC0)))
+            value = draw(st.integers(0, 255))
+            data.insert(at, value ^ 1 if at == 1 and value == bp.SYNC0 else value)
         else:
             del data[max(1, at) :]
         parts.append(bytes(data))
@@ -292,7 +293,7 @@ def test_uncorrupted_frames_and_text_come_out_exactly(stream, cuts):
     # every untouched text line with an untouched neighbour before it, in place
     assert is_subsequence(expected, items)
     s = dec.stats
-    assert s.bytes_frames + s.bytes_text + s.bytes_discarded == s.bytes_in == len(data)
+    assert s.bytes_frames + s.bytes_text + s.bytes_discarded == s.bytes_received == len(data)
     assert s.bytes_pending == 0
     assert s.frames_ok == len(frames)
     # frames lost to corruption between two received frames are exactly the sequence gaps
@@ -300,7 +301,7 @@ def test_uncorrupted_frames_and_text_come_out_exactly(stream, cuts):
     truths = s.frames_by_type.get(bp.TRUTH, 0)
     assert s.frames_ok - truths + s.frames_lost + counts["unseen"] == counts["sent"]
     assert s.resets == 0
-    assert np.all(np.diff(batch.samples.time_ns) > 0)
+    assert np.all(np.diff(batch.samples.device_time_ns) > 0)
 
 
 @SETTINGS
@@ -347,8 +348,8 @@ def test_valid_frame_inside_a_corrupt_one_is_found():
     # a header that claims 200 bytes of payload, swallowing the valid frame after it
     bogus = b"\xa5\x5a\xc8\x02\x00\x00" + b"\x00" * 10
     batch = decode_all(bogus + inner + b"x" * 250)
-    assert batch.samples.frames == inner
-    assert batch.stats.crc_failures == 1
+    assert batch.frames == inner
+    assert batch.stats.crc_errors == 1
 
 
 def test_text_lines_and_partial_line_flushing():
@@ -382,7 +383,7 @@ def test_endless_bogus_headers_keep_memory_bounded():
         assert dec.buffered_bytes <= bp.MAX_FRAME - 1 + DEFAULT_MAX_LINE
     frame = bytes(bp.Encoder().sample(5, bytes(14), 1.0))
     batch = dec.feed(frame + b"\n" * 300)  # a valid frame still comes through
-    assert batch.samples.frames == frame
+    assert batch.frames == frame
 
 
 def test_malformed_frames_are_reported_not_raised():
@@ -423,7 +424,7 @@ def test_clock_unwraps_across_many_wraps():
     enc = bp.Encoder()
     data = samples(enc, [u % period for u in true_us])
     dec, batch = feed_chunked(data, [37, 100, 555])
-    assert batch.samples.time_ns.tolist() == [u * 1000 for u in true_us]
+    assert batch.samples.device_time_ns.tolist() == [u * 1000 for u in true_us]
     assert dec.stats.resets == 0 and set(batch.samples.boot.tolist()) == {0}
 
 
@@ -435,9 +436,9 @@ def test_clock_uses_hello_period_and_status_times():
     data += samples(enc, [u % period for u in true_us[:-1]])
     data += bytes(enc.status(status_values(true_us[-1] % period)))
     batch = decode_all(data)
-    assert batch.samples.time_ns.tolist() == [u * 1000 for u in true_us[:-1]]
+    assert batch.samples.device_time_ns.tolist() == [u * 1000 for u in true_us[:-1]]
     status = batch.events[-1][1]
-    assert isinstance(status, Status) and status.time_ns == true_us[-1] * 1000
+    assert isinstance(status, Status) and status.device_time_ns == true_us[-1] * 1000
 
 
 def test_truth_repeats_its_sample_and_is_outside_the_sequence():
@@ -449,8 +450,8 @@ def test_truth_repeats_its_sample_and_is_outside_the_sequence():
     batch = decode_all(data)
     truths = [r for _, r in batch.events if isinstance(r, Truth)]
     assert [t.seq for t in truths] == batch.samples.seq.tolist()
-    assert [t.time_ns for t in truths] == batch.samples.time_ns.tolist()
-    assert batch.stats.seq_gaps == 0 and batch.stats.frames_lost == 0
+    assert [t.device_time_ns for t in truths] == batch.samples.device_time_ns.tolist()
+    assert batch.stats.sequence_gaps == 0 and batch.stats.frames_lost == 0
 
 
 def test_sequence_wrap_is_not_a_gap_and_gaps_are_counted():
@@ -459,7 +460,7 @@ def test_sequence_wrap_is_not_a_gap_and_gaps_are_counted():
     frames = [bytes(enc.sample(10 * k, bytes(14), 0.0)) for k in range(12)]
     data = b"".join(frames[:3] + frames[4:])  # one lost
     dec, batch = feed_chunked(data, [50])
-    assert dec.stats.seq_gaps == 1 and dec.stats.frames_lost == 1 and dec.stats.resets == 0
+    assert dec.stats.sequence_gaps == 1 and dec.stats.frames_lost == 1 and dec.stats.resets == 0
 
 
 def test_reset_announced_by_hello():
@@ -471,9 +472,9 @@ def test_reset_announced_by_hello():
     resets = [(i, r) for i, r in batch.events if isinstance(r, Reset)]
     assert resets == [(10, Reset(1, "hello", 0))]
     assert batch.samples.boot.tolist() == [0] * 10 + [1]
-    assert np.all(np.diff(batch.samples.time_ns) > 0)
-    assert batch.samples.time_ns[-1] - batch.samples.time_ns[-2] == 3_000_000 * 1000
-    assert dec.stats.resets == 1 and dec.stats.seq_gaps == 0 and dec.stats.boot == 1
+    assert np.all(np.diff(batch.samples.device_time_ns) > 0)
+    assert batch.samples.device_time_ns[-1] - batch.samples.device_time_ns[-2] == 3_000_000 * 1000
+    assert dec.stats.resets == 1 and dec.stats.sequence_gaps == 0 and dec.stats.boot == 1
 
 
 def test_reset_seen_by_clock_when_hello_is_lost():
@@ -485,9 +486,9 @@ def test_reset_seen_by_clock_when_hello_is_lost():
     dec, batch = feed_chunked(data, [7])
     resets = [r for _, r in batch.events if isinstance(r, Reset)]
     assert resets == [Reset(1, "clock", 1)]
-    assert dec.stats.frames_lost == 1 and dec.stats.seq_gaps == 1
+    assert dec.stats.frames_lost == 1 and dec.stats.sequence_gaps == 1
     assert batch.samples.boot.tolist()[-3:] == [0, 1, 1]
-    assert np.all(np.diff(batch.samples.time_ns) > 0)
+    assert np.all(np.diff(batch.samples.device_time_ns) > 0)
 
 
 def test_get_info_hello_is_not_a_reset():
@@ -496,7 +497,7 @@ def test_get_info_hello_is_not_a_reset():
     data += bytes(enc.hello(hello_info(sample_rate_hz=200))) + samples(enc, [4])
     dec, batch = feed_chunked(data, [])
     assert dec.stats.resets == 0 and dec.hello["sample_rate_hz"] == 200
-    assert batch.samples.time_ns.tolist() == [1000, 2000, 3000, 4000]
+    assert batch.samples.device_time_ns.tolist() == [1000, 2000, 3000, 4000]
 
 
 # ------------------------------------------------------------ through a real serial device node
@@ -524,7 +525,7 @@ def test_recorder_loop_over_a_pty():
                                                   for o in range(0, len(data), 700)])  # fmt: skip
         writer.start()
         dec, batches, deadline = StreamDecoder(), [], time.monotonic() + 20
-        while dec.stats.bytes_in < len(data) and time.monotonic() < deadline:
+        while dec.stats.bytes_received < len(data) and time.monotonic() < deadline:
             batches.append(dec.feed(port.read(port.in_waiting or 1), now_ns=time.monotonic_ns()))
         batches.append(dec.finish())
         writer.join()
@@ -533,8 +534,8 @@ def test_recorder_loop_over_a_pty():
         os.close(master)
         os.close(slave)
     batch = merge_batches(batches)
-    assert len(batch.samples) == 3000 and dec.stats.crc_failures == 0
-    assert batch.samples.frames == decode_all(data).samples.frames
+    assert len(batch.samples) == 3000 and dec.stats.crc_errors == 0
+    assert batch.frames == decode_all(data).frames
     texts = [r.text for _, r in batch.events if isinstance(r, TextLine)]
     assert texts == ["MicroPython v1.23.0 on 2024-06-02; Raspberry Pi Pico", ">>> "] + ["tick"] * 3
     assert [i for i, r in batch.events if isinstance(r, Status)] == [1000, 2000, 3000]

@@ -22,7 +22,9 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
 JS_DIR = REPO / "tests" / "js"
 NODE_MODULES = JS_DIR / "node_modules"
 # Written by scripts/install_js.sh after `npm ci`: the sha256 of the lockfile it installed from.
@@ -108,3 +110,31 @@ def check_mcap(path: Path | str, foxglove_schemas: bool = True, timeout: float =
             + (f"\n{stderr}" if stderr else "")
         )
     return report
+
+
+# ---- R (Debian's r-base-core) reads the CSV exports ----
+CHECK_R = REPO / "tests" / "r" / "check_csv.R"
+
+
+def rscript() -> str:
+    found = shutil.which("Rscript")
+    if found is None:
+        pytest.fail("Rscript is missing: run scripts/test.sh, which installs r-base-core.")
+    return found
+
+
+def check_csv_in_r(csv: Path, spec: list[tuple[str, str, int]], rows: int) -> dict:
+    """R reads the CSV with plain read.csv(): each (name, class, NA count) of spec and the row
+    count must be what it finds (tests/r/check_csv.R); returns what R reported."""
+    spec_path = csv.with_suffix(".spec.csv")
+    spec_path.write_text(
+        "name,class,na\n" + "".join(f"{n},{c},{na}\n" for n, c, na in spec), encoding="utf-8"
+    )
+    done = subprocess.run(
+        [rscript(), str(CHECK_R), str(csv), str(spec_path), str(rows)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, f"check_csv.R failed:\n{done.stderr}{done.stdout}"
+    return json.loads(done.stdout)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from tiltlog.errors import ConfigError, TiltlogError
+from tiltlog.experiments import Experiment
 from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics import (
-    EXPERIMENT_METRICS,
+    METRICS,
     Hold,
     MetricInputs,
     against_truth,
@@ -224,15 +225,17 @@ def test_against_truth_through_180_has_no_wrap_error():
 
 
 def test_registry_defaults_and_names():
-    assert metric_names("static") == ("noise",)
-    assert metric_names("long") == ("noise", "drift")
-    assert metric_names("wheel") == ("periodic", "axis")
-    assert set(EXPERIMENT_METRICS) == {"static", "long", "angles", "steps", "wheel", "free"}
-    assert metric_names("static", ["drift", "truth"]) == ("drift", "truth")
+    assert metric_names(Experiment.STATIC) == ("noise",)
+    assert metric_names(Experiment.LONG) == ("noise", "drift")
+    assert metric_names(Experiment.WHEEL) == ("periodic", "axis")
+    assert metric_names(Experiment.STATIC, ["drift", "truth"]) == ("drift", "truth")
     with pytest.raises(ConfigError, match="Unknown metric 'nosie'"):
-        metric_names("static", ["nosie"])
-    with pytest.raises(ConfigError, match="Unknown experiment type"):
-        metric_names("spinning")
+        metric_names(Experiment.STATIC, ["nosie"])
+    # every experiment's defaults are metrics the registry has
+    for experiment in Experiment:
+        assert set(metric_names(experiment)) <= set(METRICS)
+    with pytest.raises(ConfigError, match="Unknown experiment 'spinning'; choose one of static"):
+        Experiment.parse("spinning")
 
 
 def test_compute_metrics_for_a_long_static_recording():
@@ -249,7 +252,7 @@ def test_compute_metrics_for_a_long_static_recording():
         settled_index=kalman_convergence(dt).index,
         kalman_bias_dps=float(run.final_bias[0]),
     )
-    results = compute_metrics(metric_names("long"), inputs)
+    results = compute_metrics(metric_names(Experiment.LONG), inputs)
     noise = results["noise"]
     assert noise["kalman"].std_iqr < noise["acc"].std_iqr / 2  # the filter's point
     assert results["drift"].slope_deg_per_min == pytest.approx(0.6, abs=0.1)

@@ -7,39 +7,9 @@ from tiltlog.errors import ConfigError, TiltlogError
 from tiltlog.estimation import baselines as filters
 from tiltlog.estimation.baselines import (
     ComplementaryConfig,
-    accelerometer_angle,
     complementary_filter,
-    gyro_integrated_angle,
     orientation,
 )
-
-
-def test_accelerometer_angle_is_atan2_in_degrees():
-    angle = accelerometer_angle(np.array([0.0, 1.0, 1.0, -1.0, 0.0]),
-                                np.array([1.0, 1.0, 0.0, -1.0, -1.0]))  # fmt: skip
-    np.testing.assert_allclose(angle, [0.0, 45.0, 90.0, -135.0, 180.0])
-
-
-def test_gyro_integration_starts_at_first_acc_angle_and_removes_the_bias():
-    n, dt = 1001, 0.01
-    rate = np.full(n, 10.5)  # 10 °/s of motion plus a 0.5 °/s offset
-    raw = gyro_integrated_angle(rate, dt, initial_angle=30.0)
-    corrected = gyro_integrated_angle(rate, dt, initial_angle=30.0, bias_dps=0.5)
-    assert raw[0] == corrected[0] == 30.0
-    assert raw[-1] == pytest.approx(30.0 + 105.0)
-    assert corrected[-1] == pytest.approx(30.0 + 100.0)
-
-
-def test_gyro_integration_uses_each_samples_own_dt():
-    dt = np.array([99.0, 0.01, 0.02, 0.03])  # dt[0] is ignored by convention
-    angle = gyro_integrated_angle(np.full(4, 100.0), dt, initial_angle=0.0)
-    np.testing.assert_allclose(angle, [0.0, 1.0, 3.0, 6.0])
-
-
-def test_gyro_integration_can_wrap():
-    angle = gyro_integrated_angle(np.full(101, 90.0), 0.1, initial_angle=170.0, wrap_output=True)
-    assert np.all((angle >= -180) & (angle < 180))
-    assert angle[-1] == pytest.approx(170.0 + 900.0 - 3 * 360.0)
 
 
 def test_complementary_filter_follows_gyro_fast_and_acc_slow():

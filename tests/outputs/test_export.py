@@ -16,11 +16,12 @@ import pytest
 
 from tests.streams_for_recording import board_stream
 from tests.test_recording_writer import HOST_T0, record_bytes
+from tiltlog.errors import ExportError, OutputError, RecordingError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.outputs.csv_writer import OutputError, write_series_csv
-from tiltlog.outputs.export import ExportError, ExportOptions, build_table, export_csv
+from tiltlog.outputs.csv_writer import write_series_csv
+from tiltlog.outputs.export import ExportOptions, build_table, export_csv
 from tiltlog.recording import layout
-from tiltlog.recording.reader import RecordingError, open_recording
+from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.decoder import StreamDecoder
@@ -65,28 +66,6 @@ def recording(tmp_path):
 
 def _read_csv(path: Path) -> pd.DataFrame:
     return pd.read_csv(path)
-
-
-def _rscript() -> str:
-    found = shutil.which("Rscript")
-    if found is None:
-        pytest.fail("Rscript is missing: run scripts/test.sh, which installs r-base-core.")
-    return found
-
-
-def _check_in_r(csv: Path, spec: list[tuple[str, str, int]], rows: int) -> dict:
-    spec_path = csv.with_suffix(".spec.csv")
-    spec_path.write_text(
-        "name,class,na\n" + "".join(f"{n},{c},{na}\n" for n, c, na in spec), encoding="utf-8"
-    )
-    done = subprocess.run(
-        [_rscript(), str(CHECK_R), str(csv), str(spec_path), str(rows)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, f"check_csv.R failed:\n{done.stderr}{done.stdout}"
-    return json.loads(done.stdout)
 
 
 # ---- exact values ----
@@ -200,7 +179,7 @@ def test_r_reads_names_classes_and_na_with_plain_read_csv(recording, tmp_path):
         cls = "numeric" if name in NUMERIC else "integer" if name in INTEGER else "character"
         spec.append((name, cls, na.get(name, 0)))
     assert {c for _, c, _ in spec} == {"numeric", "integer", "character"}
-    summary = _check_in_r(out, spec, N)
+    summary = check_csv_in_r(out, spec, N)
     assert summary["rows"] == N
     assert summary["time_s"] == [0, pytest.approx((N - 1) * 0.01)]
     assert summary["classes"]["marker"] == "character"
@@ -212,7 +191,7 @@ def test_r_check_fails_on_a_wrong_expectation(recording, tmp_path):
     result = export_csv(path, out, options=ExportOptions(topics=("/tilt",)))
     spec = [(n, "numeric", 0) for n in result.columns]  # seq and boot are integer, not numeric
     with pytest.raises(AssertionError, match="seq is integer, not numeric"):
-        _check_in_r(out, spec, N)
+        check_csv_in_r(out, spec, N)
 
 
 def test_the_r_snippet_in_docs_export_md_runs(recording, tmp_path):
@@ -257,7 +236,7 @@ def test_write_series_csv_keeps_nan_inf_text_and_digits_for_r(tmp_path):
         ("count", "integer", 0),
         ("note", "character", 4),
     ]
-    _check_in_r(out, spec, 7)
+    check_csv_in_r(out, spec, 7)
 
 
 def test_fixed_point_digits_match_the_values_to_half_a_unit(tmp_path):

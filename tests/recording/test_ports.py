@@ -9,8 +9,9 @@ from types import SimpleNamespace
 import pytest
 import serial
 
+from tiltlog.errors import PortError
 from tiltlog.recording import ports
-from tiltlog.recording.ports import PortError, describe_ports, resolve_port
+from tiltlog.recording.ports import describe_ports, resolve_port
 
 
 def port(device, vid=None, pid=None, description="n/a"):

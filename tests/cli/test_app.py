@@ -13,32 +13,6 @@ from tests.streams_for_recording import board_stream
 from tests.test_recording_writer import record_bytes
 from tiltlog.recording.session import Session
 
-TILTLOG = [sys.executable, "-m", "tiltlog"]
-
-
-def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ, COLUMNS="120")
-    return subprocess.run(
-        [*TILTLOG, *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=cwd,
-        env=env,
-        check=False,
-    )
-
-
-def assert_one_sentence_error(done: subprocess.CompletedProcess, *fragments: str) -> None:
-    assert done.returncode != 0
-    assert "Traceback" not in done.stderr
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, done.stderr
-    assert lines[0].startswith("tiltlog: ")
-    for fragment in fragments:
-        assert fragment in lines[0]
-
-
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("cli") / "static.mcap"

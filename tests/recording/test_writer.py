@@ -8,30 +8,13 @@ import pytest
 
 from tests.realclients import check_mcap
 from tests.streams_for_recording import HELLO, board_stream
+from tiltlog.errors import RecordingError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording import layout
-from tiltlog.recording.reader import RecordingError, open_recording
+from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.decoder import StreamDecoder
-
-HOST_T0 = 1_765_000_000_000_000_000
-
-
-def record_bytes(path, data: bytes, *, chunk: int = 997, session=None):
-    """Feeds data in odd-sized chunks, as a port would deliver it."""
-    decoder = StreamDecoder()
-    with RecordingWriter(path, session or Session(experiment="angles", ref_angles=(30.0,))) as w:
-        host = HOST_T0
-        for i in range(0, len(data), chunk):
-            w.handle(decoder.feed(data[i : i + chunk]), host)
-            host += 10_000_000
-            if i % (chunk * 20) == 0:
-                w.flush()
-        w.handle(decoder.finish(), host)
-        w.close(decoder.stats)
-    return decoder.stats
-
 
 def test_every_sample_is_kept_exactly_and_replay_columns_match(tmp_path):
     data, sent = board_stream(1234, truth=True)
@@ -120,7 +103,7 @@ def test_link_summary_records_the_counters(tmp_path):
     path = tmp_path / "r.mcap"
     stats = record_bytes(path, bytes(corrupt))
     summary = open_recording(path).link_summary
-    assert int(summary["crc_errors"]) == stats.crc_failures == 1
+    assert int(summary["crc_errors"]) == stats.crc_errors == 1
     assert int(summary["frames_lost"]) == 1
     assert int(summary["samples"]) == 199
 

@@ -1,0 +1,70 @@
+"""Output files: the one check before writing one, and writing one whole or not at all.
+
+Every command that writes a file (record, simulate, replay -o/--csv, export, demo) checks its
+output here first, before any work: the folder must exist, a file there is only replaced with
+--force, and an output is never one of the command's inputs, --force or not. Outputs that are
+written after the work is done (replayed MCAP, CSV) go to a temporary file beside the target
+and are renamed onto it only when complete, so a failure or Ctrl-C never leaves half a file
+where a complete one, or nothing, was.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+from tiltlog.errors import DiskFullError, OutputError
+
+
+def check_output_path(
+    path: Path | str, *, force: bool = False, inputs: Iterable[Path | str] = ()
+) -> Path:
+    """The output file, if it may be written (see the module docstring); else OutputError."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path} is a folder; give the name of a file to write in it.")
+    for source in inputs:
+        if _same_file(path, Path(source)):
+            raise OutputError(
+                f"{path} is also an input of this command; write the output to another file."
+            )
+    if not path.parent.is_dir():
+        raise OutputError(
+            f"The folder {path.parent} does not exist; create it first or choose another path."
+        )
+    if path.exists() and not force:
+        raise OutputError(f"{path} already exists; choose another name, or add --force.")
+    return path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path, *, force: bool = False) -> Iterator[BinaryIO]:
+    """A binary file to write `path` through: a temporary file beside it, renamed onto it when
+    the block ends normally, removed when it raises (also on Ctrl-C)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        try:
+            with tmp.open("wb") as out:
+                yield out
+            if path.exists() and not force:  # created by someone else while we wrote
+                raise OutputError(f"{path} already exists; choose another name, or add --force.")
+            os.replace(tmp, path)
+        except OSError as err:
+            if err.errno == errno.ENOSPC:
+                raise DiskFullError(
+                    f"The disk is full; {path} was not written. Free some space and try again."
+                ) from err
+            raise OutputError(f"Writing {path} failed: {err.strerror or err}.") from err
+    finally:
+        tmp.unlink(missing_ok=True)
