@@ -11,8 +11,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from tests import realclients
-from tests.realclients import check_mcap, run_micropython
+from tests.helpers import realclients
+from tests.helpers.realclients import check_mcap, run_micropython
 
 # ---------------------------------------------------------------------------------------------
 # MicroPython

@@ -9,22 +9,14 @@ the SAMPLE frames they wrote.
 
 from __future__ import annotations
 
-import base64
-import contextlib
 import time
-from pathlib import Path
 
 import numpy as np
 
-from tests.realclients import check_mcap
-from tiltlog.firmware import binary_protocol as bp
+from tests.helpers.recordings import assert_judged_complete, recorded_frames, served
 from tiltlog.record import RecordOptions, record_session
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
-from tiltlog.sim.device import SimulatedDevice
-from tiltlog.sim.pty_bridge import PtyBridge
-from tiltlog.sim.url import parse_sim_url
-from tiltlog.wire.decoder import StreamDecoder
 
 
 def test_ten_minutes_at_1khz_through_a_pty_lose_no_frame(tmp_path):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from serial import SerialException
 
-from tests.test_record import (
+from tests.helpers.recordings import (
     TeeDevice,
     assert_judged_complete,
     recorded_frames,

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import serial
 
-from tests.test_cli import assert_one_sentence_error
-from tests.test_record import assert_judged_complete, recorded_frames, served, wait_for
+from tests.helpers.cli import assert_one_sentence_error
+from tests.helpers.recordings import assert_judged_complete, recorded_frames, served, wait_for
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording.reader import open_recording
 
@@ -191,7 +191,7 @@ def test_a_board_at_the_repl_is_not_a_tiltlog_board(tmp_path):
 
 
 def test_a_board_with_a_newer_protocol_asks_for_an_upgrade(tmp_path):
-    from tests.streams_for_recording import HELLO
+    from tests.helpers.streams import HELLO
 
     hello = bytes(bp.Encoder().hello(dict(HELLO, protocol_version=bp.PROTOCOL_VERSION + 1)))
     with FakeBoard(b"", lambda data: hello) as board:

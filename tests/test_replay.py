@@ -9,10 +9,9 @@ import struct
 import numpy as np
 import pytest
 
-from tests.realclients import check_mcap
-from tests.streams_for_recording import HELLO, board_stream
-from tests.test_export import _check_in_r
-from tests.test_recording_writer import record_bytes
+from tests.helpers.realclients import check_csv_in_r, check_mcap
+from tests.helpers.recordings import record_bytes
+from tests.helpers.streams import HELLO, board_stream
 from tiltlog.errors import ConfigError, TiltlogError
 from tiltlog.estimation.sweep import kalman_grid
 from tiltlog.firmware import binary_protocol as bp
@@ -146,7 +145,7 @@ def test_replay_csv_reads_in_r(recordings, tmp_path):
         ("truth_angle_deg", "numeric", 0),
         ("replay_kalman_deg", "numeric", 0),
     ]
-    _check_in_r(out, spec, 1500)
+    check_csv_in_r(out, spec, 1500)
 
 
 def test_outputs_for_several_files_need_a_folder_and_are_not_overwritten(recordings, tmp_path):
@@ -196,3 +195,36 @@ def test_a_saturated_gyro_is_reported(tmp_path):
     assert any("gyro saturated on 10 samples" in w for w in result.warnings)
     assert not any("accelerometer saturated" in w for w in result.warnings)
     assert "WARNING: The gyro saturated" in format_results([result])
+
+
+def test_the_gyro_angle_is_one_quantity_everywhere_on_a_recording_with_a_reset(tmp_path):
+    """Replay's gyro estimate, the export's angle_gyro_deg and the recorder's /tilt are the one
+    function of tiltlog.wire.units: equal to the bit (to /tilt's 9 digits), restarting at the
+    board's reset at that sample's accelerometer angle (they differed by 0.297° after a reset)."""
+    from tiltlog.cli.simulate import simulate_to_file
+    from tiltlog.outputs.export import export_columns
+
+    path = tmp_path / "reset.mcap"
+    simulate_to_file("steps", path, options={"seed": "3", "faults": "reset:5"})
+    inputs = prepare(open_recording(path))
+    assert set(inputs.boot.tolist()) == {0, 1}
+    replayed = replay_recording(inputs).estimates["gyro"]
+    exported = export_columns(open_recording(path))["angle_gyro_deg"]
+    assert np.array_equal(replayed, exported)
+    with path.open("rb") as f:
+        from mcap.reader import make_reader
+
+        tilt = [
+            json.loads(m.data)["angle_gyro_deg"]
+            for _, _, m in make_reader(f).iter_messages(topics=[layout.TILT.topic])
+        ]
+    restart = int(np.argmax(inputs.boot == 1))
+    # (Boot 0 is converted here with the last boot's calibration, which the file's one
+    # tiltlog.device record holds; the recorder used boot 0's own: that is the next issue.)
+    assert ["%.9g" % v for v in replayed[restart:]] == ["%.9g" % v for v in tilt[restart:]]
+    assert replayed[restart] == inputs.acc_angle[restart]
+    # and it integrates the rate over the device clock from there, by hand
+    by_hand = inputs.acc_angle[restart] + np.cumsum(
+        inputs.gyro_rate[restart + 1 :] * np.diff(inputs.device_time_ns[restart:]) / 1e9
+    )
+    np.testing.assert_allclose(replayed[restart + 1 :], by_hand, rtol=0, atol=1e-9)

@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from tests.realclients import check_mcap
-from tests.streams_for_recording import board_stream
-from tests.test_recording_writer import record_bytes
+from tests.helpers.realclients import check_mcap
+from tests.helpers.recordings import record_bytes
+from tests.helpers.streams import board_stream
 from tiltlog.cli.simulate import simulate_to_file
 from tiltlog.errors import ReplayError
 from tiltlog.firmware import config as fwconfig

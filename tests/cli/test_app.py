@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-import os
+import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.streams_for_recording import board_stream
-from tests.test_recording_writer import record_bytes
+from tests.helpers.cli import assert_one_sentence_error, run
+from tests.helpers.recordings import record_bytes
+from tests.helpers.streams import board_stream
+from tiltlog import __version__
 from tiltlog.recording.session import Session
+
+COMMANDS = ("record", "ports", "simulate", "info", "replay", "tune", "export", "demo", "firmware")
+
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
@@ -21,36 +27,46 @@ def recording(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def hardware(tmp_path_factory) -> Path:
+    """A recording as real hardware makes it: no truth, no reference markers."""
+    path = tmp_path_factory.mktemp("cli") / "hardware.mcap"
+    record_bytes(path, board_stream(300)[0], session=Session(experiment="angles"))
+    return path
+
+
 def test_help_lists_every_command():
     done = run("--help")
     assert done.returncode == 0
-    for command in (
-        "record",
-        "ports",
-        "simulate",
-        "info",
-        "replay",
-        "tune",
-        "export",
-        "demo",
-        "firmware",
-    ):
-        assert command in done.stdout
+    listed = set(re.findall(r"^\s{2}(\w+)\s", done.stdout, flags=re.M))
+    assert set(COMMANDS) <= listed, done.stdout
 
 
-@pytest.mark.parametrize("command", ["record", "replay", "info", "export", "tune", "simulate"])
+@pytest.mark.parametrize("command", [c for c in COMMANDS if c != "ports"])
 def test_every_subcommand_has_help(command):
     done = run(command, "--help")
     assert done.returncode == 0, done.stderr
     assert "Usage:" in done.stdout
 
 
+def test_version_and_the_script_and_module_forms_agree():
+    done = run("--version")
+    assert done.returncode == 0 and done.stdout.strip() == f"tiltlog {__version__}"
+    script = Path(sys.executable).with_name("tiltlog")
+    by_script = subprocess.run([str(script), "--version"], capture_output=True, text=True)
+    assert by_script.stdout == done.stdout
+
+
+def test_usage_errors_exit_2():
+    done = run("replay")  # FILE... missing
+    assert done.returncode == 2 and "Usage:" in done.stderr
+    assert run("record", "--experiment", "spinning", "--port", "x").returncode == 2
+
+
 def test_info_text_and_json(recording):
     done = run("info", str(recording))
     assert done.returncode == 0, done.stderr
     assert "samples   1200 over 11.990 s" in done.stdout and "/imu/frames" in done.stdout
-    import json
-
     facts = json.loads(run("info", str(recording), "--json").stdout)
     assert facts["samples"] == 1200 and facts["complete"] is True
     assert facts["achieved_rate_hz"] == pytest.approx(100.0, rel=1e-6)
@@ -62,32 +78,62 @@ def test_replay_prints_the_study_table(recording):
     assert "Experiment 1" in done.stdout and "study" in done.stdout
 
 
-def test_bad_input_is_one_sentence(recording, tmp_path):
-    assert_one_sentence_error(run("info", str(tmp_path / "missing.mcap")), "does not exist")
-    text = tmp_path / "notes.mcap"
-    text.write_text("not an mcap")
-    assert_one_sentence_error(run("replay", str(text)), "not an MCAP file")
-    truncated = tmp_path / "cut.mcap"
-    truncated.write_bytes(recording.read_bytes()[:5])
-    assert_one_sentence_error(run("info", str(truncated)), "not an MCAP file")
-    assert_one_sentence_error(run("replay", str(recording), "--q", "-0.1"), "positive")
-    assert_one_sentence_error(run("replay", str(recording), "--q", "1e-4:1e-2:x"), "not a number")
-    assert_one_sentence_error(run("replay", str(recording), "--filter", "ekf"), "Unknown filter")
-    assert_one_sentence_error(run("replay", str(recording), "--metrics", "speed"), "Unknown metric")
-    hardware = tmp_path / "hardware.mcap"  # no truth, no markers
-    record_bytes(hardware, board_stream(300)[0], session=Session(experiment="angles"))
-    assert_one_sentence_error(
-        run("tune", str(hardware), "--objective", "reference"), "reference angles"
-    )
-    assert_one_sentence_error(run("tune", str(hardware), "--objective", "truth"), "ground truth")
-    assert_one_sentence_error(
-        run("export", str(recording), "--csv", str(tmp_path / "no" / "x.csv")), "does not exist"
-    )
-    assert_one_sentence_error(
-        run("record", "--port", str(tmp_path / "ttyACM9"), "-o", str(tmp_path / "r.mcap")),
+def _missing(tmp: Path, rec: Path) -> list[str]:
+    return ["info", str(tmp / "missing.mcap")]
+
+
+def _text_file(tmp: Path, rec: Path) -> list[str]:
+    (tmp / "notes.mcap").write_text("not an mcap")
+    return ["replay", str(tmp / "notes.mcap")]
+
+
+def _cut_in_the_magic(tmp: Path, rec: Path) -> list[str]:
+    (tmp / "cut.mcap").write_bytes(rec.read_bytes()[:5])
+    return ["info", str(tmp / "cut.mcap")]
+
+
+# (command line built from a temporary folder and the recording, fragments of the sentence)
+BAD_INPUT = {
+    "missing file": (_missing, "does not exist"),
+    "not an MCAP file": (_text_file, "not an MCAP file"),
+    "cut inside the magic": (_cut_in_the_magic, "not an MCAP file"),
+    "negative --q": (lambda t, r: ["replay", str(r), "--q", "-0.1"], "positive"),
+    "bad range": (lambda t, r: ["replay", str(r), "--q", "1e-4:1e-2:x"], "not a number"),
+    "unknown filter": (lambda t, r: ["replay", str(r), "--filter", "ekf"], "Unknown filter"),
+    "unknown metric": (lambda t, r: ["replay", str(r), "--metrics", "speed"], "Unknown metric"),
+    "replay onto its input": (
+        lambda t, r: ["replay", str(r), "-o", str(r), "--force"],
+        "is also an input",
+    ),
+    "export onto its input": (
+        lambda t, r: ["export", str(r), "--csv", str(r), "--force"],
+        "is also an input",
+    ),
+    "export into a missing folder": (
+        lambda t, r: ["export", str(r), "--csv", str(t / "no" / "x.csv")],
         "does not exist",
-    )
+    ),
+    "record from a missing port": (
+        lambda t, r: ["record", "--port", str(t / "ttyACM9"), "-o", str(t / "r.mcap")],
+        "does not exist",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUT)
+def test_bad_input_is_one_sentence_and_exit_1(case, recording, tmp_path):
+    build, fragment = BAD_INPUT[case]
+    before = recording.read_bytes()
+    assert_one_sentence_error(run(*build(tmp_path, recording)), fragment)
+    assert recording.read_bytes() == before  # no output ever touched an input
     assert not (tmp_path / "r.mcap").exists()  # nothing recorded: no empty file left
+
+
+@pytest.mark.parametrize(
+    ("objective", "fragment"), [("reference", "reference angles"), ("truth", "ground truth")]
+)
+def test_tune_says_what_a_hardware_recording_lacks(hardware, objective, fragment):
+    assert_one_sentence_error(run("tune", str(hardware), "--objective", objective), fragment)
 
 
 def test_a_truncated_recording_is_recovered_not_refused(recording, tmp_path):

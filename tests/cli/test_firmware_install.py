@@ -7,9 +7,9 @@ import subprocess
 import sys
 import tty
 
-import fakes
 import pytest
 
+from tests.firmware import fakes
 from tiltlog.cli import firmware_install as fi
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import streams
 from filterpy.kalman import KalmanFilter
 from hypothesis import given
 from hypothesis import strategies as st
 
+from tests.firmware import streams
 from tiltlog.firmware import kalman
 
 angles = st.floats(-179.9, 179.9)

@@ -5,10 +5,9 @@ from __future__ import annotations
 import math
 import struct
 
-import fakes
 import pytest
-import streams
 
+from tests.firmware import fakes, streams
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import config as fwconfig
 from tiltlog.firmware import main, mpu6050

@@ -1,4 +1,4 @@
-"""The firmware under the real MicroPython interpreter (wasm build, via tests/realclients.py).
+"""The firmware under the real MicroPython interpreter (wasm build, via tests.helpers.realclients).
 
 The same scenario (tests/firmware/scenario.py) with the same fakes (tests/firmware/fakes.py)
 runs under MicroPython and under CPython; the board's bytes must be identical and must decode
@@ -8,19 +8,13 @@ to exactly the values the fake sensor produced.
 from __future__ import annotations
 
 import struct
-import sys
 from functools import cache
 from pathlib import Path
 
-import fakes
-import scenario
-import streams
-
+from tests.firmware import fakes, scenario, streams
+from tests.helpers.realclients import run_micropython
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import main
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from realclients import run_micropython  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -154,3 +148,16 @@ print("ok", time.ticks_add(0, -1) + 1)
 """
     result = run_micropython([HERE / "fakes.py"], driver)
     assert result.stdout.split() == ["ok", str(fakes.TICKS_PERIOD)]
+
+
+def test_micropython_finds_ctrl_c_twice_in_bytes_and_bytearrays_as_cpython_does():
+    # MicroPython's bytearray has no `int in`: the rule must be a plain loop to run there.
+    cases = [(b"ab\x03\x03cd", -1), (b"\x03x", 3), (b"x\x03", 3), (b"", 3), (b"\x03\x03", -1)]
+    driver = "import binary_protocol as bp\n" + "".join(
+        f"print(bp.after_ctrl_c_twice({data!r}, {prev}),"
+        f" bp.after_ctrl_c_twice(bytearray({data!r}), {prev}))\n"
+        for data, prev in cases
+    )
+    result = run_micropython([REPO / "firmware" / "binary_protocol.py"], driver)
+    expected = [f"{bp.after_ctrl_c_twice(d, p)} {bp.after_ctrl_c_twice(d, p)}" for d, p in cases]
+    assert result.stdout.splitlines() == expected

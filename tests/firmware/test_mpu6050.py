@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import struct
 
-import fakes
 import pytest
 
+from tests.firmware import fakes
 from tiltlog.firmware import mpu6050
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import struct
 import subprocess
 from pathlib import Path
@@ -14,8 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.streams_for_recording import board_stream
-from tests.test_recording_writer import HOST_T0, record_bytes
+from tests.helpers.realclients import check_csv_in_r, rscript
+from tests.helpers.recordings import HOST_T0, record_bytes
+from tests.helpers.streams import board_stream
 from tiltlog.errors import ExportError, OutputError, RecordingError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.outputs.csv_writer import write_series_csv
@@ -26,7 +26,7 @@ from tiltlog.recording.session import Session
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.decoder import StreamDecoder
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CHECK_R = ROOT / "tests" / "r" / "check_csv.R"
 N = 400  # 4 s at 100 Hz
 # (sample index, label, reference angle): set while recording, after that sample arrived
@@ -204,7 +204,7 @@ def test_the_r_snippet_in_docs_export_md_runs(recording, tmp_path):
     script = tmp_path / "snippet.R"
     script.write_text(snippets[0], encoding="utf-8")
     done = subprocess.run(
-        [_rscript(), str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
+        [rscript(), str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stderr
     assert "hold 30" in done.stdout and "hold 45" in done.stdout
@@ -310,17 +310,20 @@ def test_bad_inputs_and_outputs_get_one_sentence(recording, tmp_path):
         w.add_message(ch, 1, b"{}", 1)
     with pytest.raises(RecordingError, match="has no samples on the /imu/frames topic"):
         export_csv(foreign, tmp_path / "a.csv")
-    with pytest.raises(OutputError, match=r"output folder .*nowhere does not exist"):
+    with pytest.raises(OutputError, match=r"folder .*nowhere does not exist"):
         export_csv(path, tmp_path / "nowhere" / "a.csv")
-    with pytest.raises(OutputError, match="is a folder; give a file name"):
+    with pytest.raises(OutputError, match="is a folder; give the name of a file"):
         export_csv(path, tmp_path)
     existing = tmp_path / "done.csv"
     existing.write_text("keep me\n")
-    with pytest.raises(OutputError, match=r"done\.csv already exists; pass --force"):
+    with pytest.raises(OutputError, match=r"done\.csv already exists; .* add --force"):
         export_csv(path, existing)
     assert existing.read_text() == "keep me\n"
     assert export_csv(path, existing, options=ExportOptions(force=True)).rows == N
     assert existing.read_text().startswith("time_s,")
+    with pytest.raises(OutputError, match="is also an input"):
+        export_csv(path, path, options=ExportOptions(force=True))
+    assert open_recording(path).load_samples() is not None  # the input is untouched
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 

@@ -7,9 +7,10 @@ import subprocess
 import sys
 import sysconfig
 import venv
+import zipfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_wheel_in_a_fresh_venv_imports_the_shipped_firmware(tmp_path):
@@ -21,6 +22,9 @@ def test_wheel_in_a_fresh_venv_imports_the_shipped_firmware(tmp_path):
         timeout=300,
     )
     (wheel,) = dist.glob("tiltlog-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "tiltlog/py.typed" in names  # type checkers read our annotations
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names), names
     env_dir = tmp_path / "fresh"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     python = env_dir / "bin" / "python"
@@ -68,3 +72,8 @@ def test_wheel_in_a_fresh_venv_imports_the_shipped_firmware(tmp_path):
     )
     assert run.returncode == 0, run.stderr
     assert "Recorded 200 samples" in run.stdout
+    version = subprocess.run(
+        [str(python), "-m", "tiltlog", "--version"], capture_output=True, text=True, env=env,
+        cwd=tmp_path, timeout=60,
+    )  # fmt: skip
+    assert version.returncode == 0 and version.stdout.startswith("tiltlog "), version.stderr

@@ -6,7 +6,7 @@ from pathlib import Path
 from tiltlog.recording import layout
 from tiltlog.recording.layout_doc import fields_table, missing_sections, render, topics_table
 
-DOC = Path(__file__).resolve().parent.parent / "docs" / "recording.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "recording.md"
 
 
 def test_recording_doc_matches_the_code():

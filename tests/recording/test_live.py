@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from tests.test_record import assert_judged_complete, served
+from tests.helpers.recordings import assert_judged_complete, served
 from tiltlog.record import LiveState, RecordOptions, record_session
 from tiltlog.recording import layout
 from tiltlog.recording.live import KeyReader, render_status

@@ -9,7 +9,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from tests.realclients import check_mcap
+from tests.helpers.realclients import check_mcap
 from tiltlog.recording.mcap_writer import McapWriter
 
 SCHEMA = json.dumps(

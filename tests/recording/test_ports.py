@@ -96,7 +96,7 @@ def test_open_failures_become_one_sentence(err, fragment):
 
 
 def test_the_ports_command_runs():
-    from tests.test_cli import run
+    from tests.helpers.cli import run
 
     done = run("ports")  # the real process: whatever this machine has, one line each
     assert done.returncode == 0, done.stderr

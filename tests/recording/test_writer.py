@@ -6,8 +6,9 @@ import struct
 import numpy as np
 import pytest
 
-from tests.realclients import check_mcap
-from tests.streams_for_recording import HELLO, board_stream
+from tests.helpers.realclients import check_mcap
+from tests.helpers.recordings import HOST_T0, record_bytes
+from tests.helpers.streams import HELLO, board_stream
 from tiltlog.errors import RecordingError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording import layout
@@ -15,6 +16,7 @@ from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.decoder import StreamDecoder
+
 
 def test_every_sample_is_kept_exactly_and_replay_columns_match(tmp_path):
     data, sent = board_stream(1234, truth=True)

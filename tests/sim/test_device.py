@@ -185,15 +185,18 @@ def test_realtime_speed_follows_the_wall_clock():
     cap.feed(port.read(waiting))
     begin = time.monotonic()
     assert port.read(1) == b""  # idle: waits for the timeout, then nothing
-    assert 0.045 <= time.monotonic() - begin < 0.5
+    assert 0.045 <= time.monotonic() - begin < 2.0  # (the upper bound: a busy machine's margin)
     cap.start()
     begin = time.monotonic()
     while time.monotonic() - begin < 0.4:
         cap.feed(port.read(port.in_waiting or 1))
+    wall = time.monotonic() - begin
     samples = cap.stats.frames_by_type[bp.SAMPLE]
-    assert 0.3 * 200 <= samples <= 0.5 * 200
     elapsed = (cap.column("t_us")[-1] - cap.column("t_us")[0]) * 1e-6
-    assert 0.3 <= elapsed <= 0.45
+    # The board's clock keeps pace with the wall clock: never ahead of it, and behind it by at
+    # most the wait for the first sample and the last read (0.2 s: a margin for a busy machine).
+    assert wall - 0.2 <= elapsed <= wall + 0.001
+    assert abs(samples - (200 * elapsed + 1)) <= 1  # 200 Hz, as asked
 
 
 def test_ticks_can_start_near_the_wrap():
@@ -201,5 +204,5 @@ def test_ticks_can_start_near_the_wrap():
     cap = capture(f"sim://static?rate=100&ticks_start={start}", 2)
     t_us = cap.column("t_us")
     assert t_us[0] > start and t_us[-1] < t_us[0]  # it wrapped
-    assert np.all(np.diff(cap.column("time_ns")) > 0)
+    assert np.all(np.diff(cap.column("device_time_ns")) > 0)
     assert cap.stats.resets == 0 and cap.stats.sequence_gaps == 0

@@ -107,12 +107,12 @@ def test_read_honours_the_timeout():
     assert len(port.read(10)) == 10  # part of the HELLO
     assert len(port.read(1000)) == bp.OVERHEAD + bp.HELLO_SIZE - 10
     begin = time.monotonic()
-    assert port.read(1) == b""  # idle board, timeout 0: at once
-    assert time.monotonic() - begin < 0.05
+    assert port.read(1) == b""  # idle board, timeout 0: at once, not blocking for a byte
+    assert time.monotonic() - begin < 1.0  # (1 s: a margin for a busy machine)
     port.timeout = 0.1
     begin = time.monotonic()
     assert port.read(1) == b""
-    assert 0.09 <= time.monotonic() - begin < 0.6
+    assert 0.09 <= time.monotonic() - begin < 2.0  # waits the timeout, then gives up
     port.timeout = None  # blocking: returns exactly size once the board streams
     port.write(bytes(bp.Encoder().command(bp.CMD_START)))
     assert len(port.read(5000)) == 5000

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.helpers import HELLO
+from tests.helpers.streams import HELLO
 from tiltlog.wire import units
 from tiltlog.wire.device_info import DeviceInfo
 
