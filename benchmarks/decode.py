@@ -18,6 +18,8 @@ import time
 from binascii import crc32
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
@@ -85,8 +87,8 @@ def bare_loop(buf: bytes) -> None:
 
 def incremental(buf: bytes, chunk: int) -> list:
     dec = StreamDecoder()
-    out = [dec.feed(buf[o : o + chunk]).samples.frames for o in range(0, len(buf), chunk)]
-    out.append(dec.finish().samples.frames)
+    out = [dec.feed(buf[o : o + chunk]).frames for o in range(0, len(buf), chunk)]
+    out.append(dec.finish().frames)
     return out
 
 
@@ -106,8 +108,12 @@ def main() -> None:
         print(f"incremental, {CORRUPT_FRACTION:.0%} corrupted, {chunk:5d}-byte feeds: "
               f"{rate / 1e6:6.3f} M frames/s  = {ratio:5.2f}x bare")  # fmt: skip
 
+    def decode_columns(buf):
+        rec = bulk.records(buf)
+        return bulk.Samples.from_records(rec, np.zeros(len(rec)), np.zeros(len(rec)))
+
     for label, fn, note in (
-        ("bulk decode_samples (validated frames)", bulk.decode_samples, " (target >= 10x)"),
+        ("bulk decode to Samples (validated)    ", decode_columns, " (target >= 10x)"),
         ("bulk check_structure (sync/len/type)  ", bulk.check_structure, ""),
         ("bulk validate (structure + crc32 each)", bulk.validate, ""),
     ):

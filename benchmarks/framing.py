@@ -121,8 +121,8 @@ def build(encoded: list[bytes], plan: dict[int, tuple[float, int]]) -> bytes:
 
 def run_sync(data: bytes) -> list[bytes]:
     dec = StreamDecoder()
-    got = [dec.feed(data[o : o + CHUNK]).samples.frames for o in range(0, len(data), CHUNK)]
-    got.append(dec.finish().samples.frames)
+    got = [dec.feed(data[o : o + CHUNK]).frames for o in range(0, len(data), CHUNK)]
+    got.append(dec.finish().frames)
     flat = b"".join(got)
     size = bp.SAMPLE_FRAME_SIZE
     return [flat[o + 2 : o + size] for o in range(0, len(flat), size)]  # minus the sync

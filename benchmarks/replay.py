@@ -1,7 +1,10 @@
 """Replay speed, each figure beside a baseline measured in the same run.
 
-(a) load: samples/s from a 1 kHz recording into columns (tiltlog.recording.reader's load_samples),
-    beside mcap's make_reader(f).iter_messages(topics=["/imu"]) with json.loads per message.
+(a) load: samples/s from a 1 kHz recording into columns (tiltlog.recording.reader's load_samples,
+    which reads /imu/frames with mcap's own reader, chunk CRCs checked), beside two baselines:
+    the hand-written chunk and Message Index parsing tiltlog used before (kept here, not in the
+    package: it had to be at least 1.5x faster to stay, and was not), and mcap's
+    iter_messages(topics=["/imu"]) with json.loads per message (the per-sample JSON topic).
     Target >= 1 M samples/s.
 (b) filter: ns per sample-configuration for 1 and 100 configurations (tiltlog.kalman, the
     numba path) beside the pure-Python loop of the same model (benchmarks/replay_filter.py).
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import subprocess
 import sys
 import tempfile
@@ -31,6 +35,48 @@ from replay_filter import best_seconds, python_loop_seconds, recording, sweep_co
 from tiltlog.cli.simulate import simulate_to_file  # noqa: E402
 from tiltlog.kalman import kalman_filter, numba_available  # noqa: E402
 from tiltlog.recording.reader import open_recording  # noqa: E402
+
+
+def handwritten_load(path: Path) -> int:
+    """The removed reader: from the summary's chunk index, seek to each /imu/frames chunk and
+    its Message Index, decompress the chunks on all cores, parse just those messages. The rest
+    is tiltlog's own: open_recording (summary, metadata) and the columns built from the
+    messages."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import zstandard
+
+    from tiltlog.recording import reader
+
+    open_recording(path)
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+        channel = next(c for c, ch in summary.channels.items() if ch.topic == "/imu/frames")
+        wanted = []
+        for chunk in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
+            index_offset = chunk.message_index_offsets.get(channel)
+            if index_offset is None:
+                continue
+            f.seek(index_offset + 9 + 2)  # opcode, record length, channel id
+            (nbytes,) = struct.unpack("<I", f.read(4))
+            entries = sorted(struct.iter_unpack("<QQ", f.read(nbytes)))
+            f.seek(chunk.chunk_start_offset + 9 + 8 + 8)  # start and end times
+            size, _crc, clen = struct.unpack("<QII", f.read(16))
+            f.read(clen)  # the compression's name: zstd
+            (stored,) = struct.unpack("<Q", f.read(8))
+            wanted.append((entries, f.read(stored), size))
+
+    def inflate(item):
+        return zstandard.ZstdDecompressor().decompress(item[1], max_output_size=item[2])
+
+    with ThreadPoolExecutor() as pool:
+        chunks = list(pool.map(inflate, wanted))
+    batches = []
+    for (entries, _, _), records in zip(wanted, chunks):
+        for _log_time, offset in entries:
+            (length,) = struct.unpack_from("<Q", records, offset + 1)
+            batches.append(json.loads(records[offset + 31 : offset + 9 + length]))
+    return len(reader._samples_from_batches(batches))
 
 
 def bench_load(folder: Path, minutes: float) -> None:
@@ -51,11 +97,16 @@ def bench_load(folder: Path, minutes: float) -> None:
                 count += 1
         return count
 
+    assert handwritten_load(path) == n
+    handwritten = best_seconds(lambda: handwritten_load(path), 5)
     start = time.perf_counter()
     assert baseline() == n
     theirs = time.perf_counter() - start
     print(f"    tiltlog open_recording().load_samples()  {n / ours / 1e6:8.2f} M samples/s "
           f"({ours * 1e3:.0f} ms, best of 5)")  # fmt: skip
+    print(f"    hand-written index parsing (removed)     {n / handwritten / 1e6:8.2f} M samples/s "
+          f"({handwritten * 1e3:.0f} ms, best of 5): {ours / handwritten:.2f}x the speed of "
+          f"mcap's reader (kept only if >= 1.5x)")  # fmt: skip
     print(f"    mcap iter_messages('/imu') + json.loads  {n / theirs / 1e6:8.3f} M samples/s "
           f"({theirs * 1e3:.0f} ms)")  # fmt: skip
     print(f"    ratio {theirs / ours:.0f}x; target >= 1 M samples/s: "
