@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
-from tests.streams_for_recording import board_stream  # noqa: E402
+from tests.helpers.streams import board_stream  # noqa: E402
 from tiltlog.outputs.export import ExportOptions, build_table, export_csv  # noqa: E402
 from tiltlog.recording.reader import open_recording  # noqa: E402
 from tiltlog.recording.session import Session  # noqa: E402

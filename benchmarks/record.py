@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
-from tests.streams_for_recording import HELLO  # noqa: E402
+from tests.helpers.streams import HELLO  # noqa: E402
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
 from tiltlog.recording.session import Session  # noqa: E402
 from tiltlog.recording.writer import RecordingWriter  # noqa: E402

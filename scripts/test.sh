@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up, from nothing, everything the tests need, then runs them:
 #   the package with its test extras in .venv, the Node real clients (tests/js, from the
-#   lockfile), R (Debian's r-base-core) for the CSV checks and tmux for the live panel test.
+#   lockfile), R (Debian's r-base-core) for the CSV checks and tmux for the live panel test;
+#   and, in .venv-min, the package at the minimum versions it declares, for the CLI's tests.
 #   Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,5 +31,17 @@ fi
 
 echo "test.sh: ruff"
 .venv/bin/ruff check .
+echo "test.sh: lint-imports (the layers in pyproject.toml)"
+.venv/bin/lint-imports --no-cache | tail -n 1
+
+# The declared lower bounds must be true: every direct dependency at its minimum
+# (constraints/minimum.txt) in a fresh venv, then the CLI's tests there.
+echo "test.sh: the declared minimum versions, in a fresh .venv-min"
+rm -rf .venv-min
+"$PYTHON" -m venv .venv-min
+.venv-min/bin/python -m pip install --quiet --disable-pip-version-check \
+  -c constraints/minimum.txt -e '.[test]'
+.venv-min/bin/python -m pytest -q -p no:cacheprovider tests/cli
+
 echo "test.sh: pytest"
 exec .venv/bin/python -m pytest "$@"

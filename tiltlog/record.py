@@ -62,6 +62,7 @@ class LiveState:
     rate_hz: float = 0.0
     frames_ok: int = 0
     frames_lost: int = 0
+    loss_percent: float = 0.0
     crc_errors: int = 0
     resets: int = 0
     bytes_discarded: int = 0
@@ -368,6 +369,7 @@ def _update_state(state: LiveState, link: _Link, writer: RecordingWriter, elapse
     state.samples = writer.samples_written
     state.frames_ok = stats.frames_ok
     state.frames_lost = stats.frames_lost
+    state.loss_percent = stats.loss_percent
     state.crc_errors = stats.crc_errors
     state.resets = stats.resets
     state.bytes_discarded = stats.bytes_discarded

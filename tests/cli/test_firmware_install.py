@@ -48,7 +48,8 @@ def test_install_runs_one_mpremote_session_copying_every_file_then_reset():
 
 
 def test_every_firmware_module_is_in_the_install_list():
-    on_disk = {p.name for p in firmware_dir().glob("*.py")}
+    # (in a wheel the folder is the package tiltlog.firmware: its __init__.py is the host's)
+    on_disk = {p.name for p in firmware_dir().glob("*.py")} - {"__init__.py"}
     assert on_disk == set(fi.FIRMWARE_FILES)
 
 

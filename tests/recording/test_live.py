@@ -24,6 +24,7 @@ def test_render_status_shows_what_the_loop_knows():
         rate_hz=1000.2,
         frames_ok=12050,
         frames_lost=3,
+        loss_percent=100 * 3 / 12053,  # as the decoder's LinkStats.loss_percent gives it
         crc_errors=2,
         resets=1,
         bytes_discarded=95,

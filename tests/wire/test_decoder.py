@@ -251,14 +251,16 @@ def streams(draw):
         if corruption == "flip":
             data[at] ^= 1 << draw(st.integers(0, 7))
         elif corruption == "drop":  # not the first A5: after a cut "A5" that would rebuild it
-            del data[max(1, at)]
+            # nor the last byte: the next item's first byte may equal it (an A5) and rebuild it
+            del data[min(max(1, at), len(data) - 2)]
         elif corruption == "insert":  # inside the frame: before its sync it would be garbage
             # (and an A5 put right after the first A5 is just that: garbage before an intact frame)
             at = max(1, at)
             value = draw(st.integers(0, 255))
             data.insert(at, value ^ 1 if at == 1 and value == bp.SYNC0 else value)
-        else:
-            del data[max(1, at) :]
+        else:  # a cut, and the last byte kept is damaged: the bytes that follow (a next frame's
+            del data[max(1, at) :]  # A5 5A …) could otherwise be the very bytes that were cut
+            data[-1] ^= 1
         parts.append(bytes(data))
         prev_clean = False
         if counted:

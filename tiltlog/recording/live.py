@@ -26,13 +26,12 @@ def _angle(value: float | None) -> str:
 
 def render_status(state) -> str:
     """The panel's text (plain; also used by tests and --no-live summaries)."""
-    loss = state.frames_lost / max(state.frames_ok + state.frames_lost, 1) * 100
     lines = [
         f"file      {state.path}  ({_human_bytes(state.file_size)})",
         f"port      {state.port}",
         f"elapsed   {state.elapsed_s:7.1f} s   device time {state.device_s:7.1f} s",
         f"samples   {state.samples:>9}   rate {state.rate_hz:7.1f} Hz",
-        f"frames    ok {state.frames_ok}   lost {state.frames_lost} ({loss:.2f} %)   "
+        f"frames    ok {state.frames_ok}   lost {state.frames_lost} ({state.loss_percent:.2f} %)   "
         f"CRC errors {state.crc_errors}   resets {state.resets}   "
         f"discarded {state.bytes_discarded} B",
         f"angle     acc {_angle(state.angle_acc)}   board Kalman {_angle(state.angle_board)}",
