@@ -18,7 +18,6 @@ from tiltlog.experiments import Experiment
 
 app = typer.Typer(
     name="tiltlog",
-    help="Record, replay and analyse MPU6050 tilt experiments (MicroPython on an RP2040).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

@@ -326,7 +326,7 @@ class StreamDecoder:
         raw_events, self._raw = self._raw, []
         rec = columns.records(frames)
         n = len(rec)
-        seq = np.ascontiguousarray(rec["seq"], dtype=np.uint16)
+        seq = np.ascontiguousarray(rec["seq"], dtype=np.uint16)  # contiguous: faster to scan
         t = rec["t_us"].astype(np.int64)
         time_ns = np.empty(n, dtype=np.int64)
         boot = np.empty(n, dtype=np.int32)
