@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from tiltlog.errors import RecordingError
 from tiltlog.recording import layout
 from tiltlog.recording.reader import Recording, open_recording
 
@@ -28,8 +29,34 @@ def recording_facts(rec: Recording) -> dict:
         "link": dict(rec.link_summary),
         "session": dict(rec.session),
         "device": rec.device.to_metadata() if rec.device else {},
+        "boots": _boots(rec),
     }
     return facts
+
+
+def _boots(rec: Recording) -> list[dict]:
+    """Where each boot (and device record) begins, with its calibration: the stretches replay,
+    export and tune convert and filter separately (tiltlog.wire.device_info.device_spans)."""
+    if rec.device is None:
+        return []
+    try:
+        samples = rec.load_samples()
+    except RecordingError:
+        return []  # nothing to place them on; the sample count above says so
+    time_s = samples.time_s
+    return [
+        {
+            "boot": span.boot,
+            "from_s": round(float(time_s[span.lo]), 6) if span.hi > span.lo else 0.0,
+            "samples": span.hi - span.lo,
+            "own_hello": span.own,
+            "gyro_bias_counts": list(span.device.gyro_bias_counts),
+            "q_angle": span.device.q_angle,
+            "q_bias": span.device.q_bias,
+            "r_measure": span.device.r_measure,
+        }
+        for span in rec.device_spans(samples)
+    ]
 
 
 def describe_recording(path: Path | str, *, as_json: bool = False) -> str:
@@ -87,6 +114,17 @@ def format_facts(facts: dict) -> str:
             f"  filter    Q_angle {q_angle:.6g}, Q_bias {q_bias:.6g}, R_measure {r:.6g} "
             "(on the board)"
         )
+    boots = facts.get("boots", [])
+    if len(boots) > 1:
+        lines.append(f"  boots     {len(boots)} stretches, each with its own calibration:")
+        for b in boots:
+            bias = " ".join(f"{v:.2f}" for v in b["gyro_bias_counts"])
+            own = "" if b["own_hello"] else " (no HELLO of its own: the previous one's)"
+            lines.append(
+                f"    boot {b['boot']} from {b['from_s']:.3f} s, {b['samples']} samples, gyro "
+                f"bias {bias} counts, Q_angle {b['q_angle']:.6g}, Q_bias {b['q_bias']:.6g}, "
+                f"R_measure {b['r_measure']:.6g}{own}"
+            )
     lines.append("  topics")
     for topic, count in facts["topics"].items():
         lines.append(f"    {topic:<16} {count:>9}")

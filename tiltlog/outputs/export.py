@@ -1,7 +1,7 @@
 """`tiltlog export FILE --csv OUT`: a recording as one table, one row per sample, for R.
 
-Every value is derived from the lossless `/imu/frames` samples (the raw counts and the board's
-scale factors and calibrated bias), never from the rounded JSON topics, by the functions the
+Every value is derived from the lossless `/imu/frames` samples (the raw counts and, per boot, the
+board's scale factors and calibrated bias), never from the rounded JSON topics, by the functions the
 recorder uses for /tilt (tiltlog.wire.units): the gyro-integrated angle restarts at each board
 boot there and here alike, so the two agree to the 9 significant digits /tilt stores (the
 tests check every row).
@@ -109,7 +109,7 @@ def export_columns(
 ) -> dict[str, np.ndarray]:
     """One row per sample of the chosen time range, columns of the chosen groups, in order."""
     samples = recording.load_samples()  # first: a foreign MCAP is told it has no samples
-    device = recording.require_device()
+    spans = recording.device_spans(samples)  # each boot with its own calibration
     truth = recording.load_truth()
     markers = recording.load_markers()
     nothing = np.full(len(samples), np.nan)
@@ -129,15 +129,15 @@ def export_columns(
     if "imu" in groups:
         block = np.hstack(
             [
-                units.accel_g(raw, device),
-                units.gyro_dps(raw, device),
+                units.per_span(units.accel_g, raw, spans),
+                units.per_span(units.gyro_dps, raw, spans),
                 units.temperature_c(raw)[:, None],
             ]
         )
         cols.update(zip(IMU_COLUMNS, block.T, strict=True))
     if "tilt" in groups:
-        acc = units.acc_angle_deg(raw, device)
-        rate = units.tilt_rate_dps(raw, device)
+        acc = units.per_span(units.acc_angle_deg, raw, spans)
+        rate = units.per_span(units.tilt_rate_dps, raw, spans)
         cols["angle_acc_deg"] = acc
         cols["angle_gyro_deg"] = units.gyro_angle_deg(time_ns, samples.boot, acc, rate)
         cols["angle_board_kalman_deg"] = samples.board_angle.astype(np.float64)

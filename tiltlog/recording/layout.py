@@ -54,6 +54,12 @@ TRANSFORM_RATE_HZ = 50  # enough for a smooth 3D view; /tilt keeps every sample
 
 # Metadata records (name -> string map, MCAP Metadata)
 META_DEVICE = "tiltlog.device"  # the board's HELLO, every field as text
+# ... and where it applies: one record per boot (and again when a HELLO changes mid-boot, after
+# SET_FILTER or CALIBRATE). It applies to the samples after the one stored last before it, whose
+# device time (ns since the recording's first sample, as /imu/frames stores it) is DEVICE_AFTER_NS
+# (-1: from the first sample). Older files lack both keys (tiltlog.recording.reader copes).
+DEVICE_BOOT = "boot"
+DEVICE_AFTER_NS = "applies_after_ns"
 META_SESSION = "tiltlog.session"  # experiment, trial, note, reference angles, host, version …
 META_LINK_SUMMARY = "tiltlog.link_summary"  # final link counters, written at close
 META_REPLAY = "tiltlog.replay"  # in replayed files: what was replayed, with which filters

@@ -24,7 +24,7 @@ from tiltlog.recording import layout
 from tiltlog.recording.mcap_writer import MAGIC
 from tiltlog.wire import columns
 from tiltlog.wire.columns import Samples, TruthColumns
-from tiltlog.wire.device_info import DeviceInfo
+from tiltlog.wire.device_info import DeviceInfo, DeviceRecord, DeviceSpan, device_spans
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,9 @@ class Recording:
     """An opened recording. Cheap: columns are loaded on demand with load_samples()."""
 
     path: Path
-    device: DeviceInfo | None
+    device: DeviceInfo | None  # the latest device record's (for a summary; convert per span)
+    device_records: tuple[DeviceRecord, ...]  # every tiltlog.device record, in file order
+    metadata_records: tuple[tuple[str, dict[str, str]], ...]  # every Metadata record, in order
     session: dict[str, str]
     link_summary: dict[str, str]
     topic_counts: dict[str, int]
@@ -56,6 +58,11 @@ class Recording:
                 "converted; it was not recorded by tiltlog record."
             )
         return self.device
+
+    def device_spans(self, samples: Samples) -> tuple[DeviceSpan, ...]:
+        """Where each boot and device record applies (tiltlog.wire.device_info.device_spans)."""
+        self.require_device()
+        return device_spans(self.device_records, samples.boot, samples.device_time_ns)
 
     def _frame_batches(self) -> list[dict]:
         if self._batches is None:
@@ -133,7 +140,7 @@ def _open_indexed(path: Path) -> Recording:
             summary = reader.get_summary()
             if summary is None:
                 raise _NoSummary
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
         except (McapError, struct.error, ValueError, EOFError) as err:
             raise _NoSummary from err
     channels = summary.channels
@@ -150,17 +157,40 @@ def _open_indexed(path: Path) -> Recording:
 
 
 def _recording(path, metadata, topic_counts, start_ns, end_ns, **access) -> Recording:
-    device = metadata.get(layout.META_DEVICE)
+    """``metadata``: (name, string map) of every Metadata record, in file order."""
+    latest = dict(metadata)
+    devices = tuple(_device_record(m) for name, m in metadata if name == layout.META_DEVICE)
     return Recording(
         path=path,
-        device=DeviceInfo.from_metadata(device) if device else None,
-        session=metadata.get(layout.META_SESSION, {}),
-        link_summary=metadata.get(layout.META_LINK_SUMMARY, {}),
+        device=devices[-1].device if devices else None,
+        device_records=devices,
+        metadata_records=tuple(metadata),
+        session=latest.get(layout.META_SESSION, {}),
+        link_summary=latest.get(layout.META_LINK_SUMMARY, {}),
         topic_counts=topic_counts,
         start_ns=start_ns,
         end_ns=end_ns,
         recovered="_records" in access,
         **access,
+    )
+
+
+def _device_record(meta: dict[str, str]) -> DeviceRecord:
+    def optional_int(key: str) -> int | None:
+        if key not in meta:
+            return None  # written before the recorder stored it
+        try:
+            return int(meta[key])
+        except ValueError as err:
+            raise RecordingError(
+                f"The recording's device metadata has a damaged {key!r} ({meta[key]!r}); the "
+                "file is corrupt."
+            ) from err
+
+    return DeviceRecord(
+        DeviceInfo.from_metadata(meta),
+        optional_int(layout.DEVICE_BOOT),
+        optional_int(layout.DEVICE_AFTER_NS),
     )
 
 
@@ -171,7 +201,7 @@ def _open_by_scanning(path: Path) -> Recording:
     from mcap.stream_reader import StreamReader
 
     records: list[tuple[str, dict]] = []
-    metadata: dict[str, dict[str, str]] = {}
+    metadata: list[tuple[str, dict[str, str]]] = []
     topics: dict[int, str] = {}
     counts: dict[str, int] = {}
     start = end = None
@@ -189,7 +219,7 @@ def _open_by_scanning(path: Path) -> Recording:
                     if topic in (layout.FRAMES.topic, layout.MARKERS.topic):
                         records.append((topic, record.log_time, json.loads(record.data)))
                 elif isinstance(record, Metadata):
-                    metadata[record.name] = dict(record.metadata)
+                    metadata.append((record.name, dict(record.metadata)))
         except (McapError, struct.error, ValueError, EOFError):
             pass  # the file ends mid-record: everything before the cut is kept
     return _recording(path, metadata, counts, start or 0, end or 0, _records=records)

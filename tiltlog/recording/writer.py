@@ -111,6 +111,9 @@ class RecordingWriter:
         self._pending_truth_times: list[int] = []
         self._pending_boot = 0
         self._pending_count = 0
+        self._boot = 0  # the board's current boot (the decoder's Reset events)
+        self._device_boot: int | None = None  # the boot of the latest tiltlog.device record
+        self._device_metadata: dict[str, str] = {}  # that record
         self._closed = False
         # The recording ends here (device seconds): later samples of the last read are not
         # part of it. None: no limit.
@@ -172,6 +175,7 @@ class RecordingWriter:
             self.log(bp.LOG_ERROR, f"board refused {name}: {record.message}", "board", host_ns)
         elif isinstance(record, Reset):
             self._flush_frames()
+            self._boot = record.boot
             self.log(
                 bp.LOG_WARNING,
                 f"board reset ({record.reason}); boot {record.boot} begins",
@@ -180,10 +184,23 @@ class RecordingWriter:
             )
 
     def _hello(self, record: Hello) -> None:
+        """One tiltlog.device record per boot, and another when the board's parameters change
+        (docs/recording.md): replay converts each sample with the record of its own stretch."""
         device = DeviceInfo.from_hello(dict(record.info))
-        if device != self.device:
+        if device != self.device or self._boot != self._device_boot:
+            self._flush_frames()  # the frames it does not apply to are stored before it
             self.device = device
-            self._mcap.add_metadata(layout.META_DEVICE, device.to_metadata())
+            self._device_boot = self._boot
+            self._device_metadata = self._device_record(device)
+            self._mcap.add_metadata(layout.META_DEVICE, self._device_metadata)
+
+    def _device_record(self, device: DeviceInfo) -> dict[str, str]:
+        after = -1 if self._last_time_ns is None else self._last_time_ns - self._first_time_ns
+        return {
+            **device.to_metadata(),
+            layout.DEVICE_BOOT: str(self._boot),
+            layout.DEVICE_AFTER_NS: str(after),
+        }
 
     def _samples(self, batch: Batch, lo: int, hi: int, host_ns: int) -> None:
         """Samples lo..hi of a batch (one boot's run): their topics and the lossless store."""
@@ -386,8 +403,8 @@ class RecordingWriter:
         self._closed = True
         try:
             self._flush_frames()
-            if self.device is not None:
-                self._mcap.add_metadata(layout.META_DEVICE, self.device.to_metadata())
+            if self.device is not None:  # repeated unchanged: the reader keeps one of each
+                self._mcap.add_metadata(layout.META_DEVICE, self._device_metadata)
             if stats is not None:
                 self._mcap.add_metadata(
                     layout.META_LINK_SUMMARY,

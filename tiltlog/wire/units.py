@@ -10,10 +10,12 @@ lsb, and the gyro angle integrates that rate over the device clock (study eq. 2)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from tiltlog.wire.clock import boot_spans
-from tiltlog.wire.device_info import DeviceInfo
+from tiltlog.wire.device_info import DeviceInfo, DeviceSpan
 
 # Columns of the raw (n, 7) int16 block, in register order.
 AX, AY, AZ, TEMP, GX, GY, GZ = range(7)
@@ -48,6 +50,14 @@ def tilt_rate_dps(raw: np.ndarray, device: DeviceInfo, *, remove_bias: bool = Tr
     if remove_bias:
         counts = counts - device.gyro_bias_counts[device.gyro_axis]
     return device.gyro_sign * counts / float(device.gyro_lsb_per_dps)
+
+
+def per_span(convert, raw: np.ndarray, spans: Sequence[DeviceSpan]) -> np.ndarray:
+    """``convert(raw, device)`` (any function above) over a whole recording, each stretch with
+    the device record of its own boot (tiltlog.wire.device_info.device_spans)."""
+    if not spans:
+        raise ValueError("per_span needs the recording's device spans (at least one).")
+    return np.concatenate([convert(raw[s.lo : s.hi], s.device) for s in spans])
 
 
 # Two samples at one device time cannot come from the board's fixed-rate loop; the filters need
