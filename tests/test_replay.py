@@ -16,8 +16,9 @@ from tiltlog.errors import ConfigError, TiltlogError
 from tiltlog.estimation.sweep import kalman_grid
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware.kalman import Kalman
+from tiltlog.kalman import KalmanConfig
 from tiltlog.outputs.replay_run import ReplayRequest, run_replay
-from tiltlog.outputs.report import format_results, results_json
+from tiltlog.outputs.report import _plain, format_results, results_json
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
@@ -44,9 +45,42 @@ def test_a_sweep_equals_single_runs(recordings):
     for label, config in zip(sweep.labels, grid):
         single = replay_recording(inputs, ReplayOptions(configs=(config,)))
         assert np.array_equal(single.estimates["kalman"], sweep.estimates[label])
-    # every estimate of a sweep is scored over one window: from the slowest one's convergence
-    starts = {stats.start_index for stats in sweep.metrics["noise"].values()}
-    assert len(starts) == 1
+
+
+def test_every_configuration_of_a_sweep_is_scored_as_if_it_ran_alone(recordings):
+    """A configuration's figures depend on the recording and on itself only: adding a slow
+    configuration (q_bias 1e-5 takes far longer to start up) changes nobody else's window."""
+    inputs = prepare(open_recording(recordings[0]))
+    grid = kalman_grid("0.0005,0.001", "0.003,0.03,0.00001", None)
+    sweep = replay_recording(inputs, ReplayOptions(configs=grid))
+    starts = {sweep.noise_from_s[label] for label in sweep.labels}
+    assert len(starts) == 5  # each its own window (q_bias 1e-5: the whole file, with a warning)
+    slow = [label for label in sweep.labels if "qb=1e-05" in label]
+    assert {sweep.noise_from_s[label] for label in slow} == {0.0}
+    assert any("too short to leave out the start-up" in w and slow[0] in w for w in sweep.warnings)
+    for label, config in zip(sweep.labels, grid):
+        single = replay_recording(inputs, ReplayOptions(configs=(config,)))
+        assert single.metrics["noise"]["kalman"] == sweep.metrics["noise"][label]
+        assert _plain(single.metrics["truth"]["kalman"]) == _plain(sweep.metrics["truth"][label])
+        assert single.noise_from_s["kalman"] == sweep.noise_from_s[label]
+        for baseline in ("acc", "gyro", "board"):  # from the board filter's window, always
+            assert single.metrics["noise"][baseline] == sweep.metrics["noise"][baseline]
+    # the default's window, by hand: 100 Hz, the gain within 1 % of its final value and the
+    # slowest closed-loop mode decayed to 1 % take about 4.9 s (docs/replay.md)
+    default = sweep.labels[grid.index(KalmanConfig())]
+    assert 4.0 < sweep.noise_from_s[default] < 6.0
+    assert sweep.noise_from_s["acc"] == sweep.noise_from_s[default]  # the board runs the default
+    by_hand = np.asarray(sweep.estimates[default])[inputs.t >= sweep.noise_from_s[default]]
+    assert sweep.metrics["noise"][default].std == pytest.approx(np.std(by_hand, ddof=1))
+
+
+def test_from_gives_every_estimate_one_window(recordings):
+    inputs = prepare(open_recording(recordings[0]))
+    result = replay_recording(inputs, ReplayOptions(score_from_s=10.0))
+    assert all(10.0 <= s < 10.011 for s in result.noise_from_s.values())  # the first sample
+    assert "--from" in result.noise_window
+    with pytest.raises(ConfigError, match="fewer than 4 samples"):
+        replay_recording(inputs, ReplayOptions(score_from_s=1e6))
 
 
 def test_static_metrics_and_truth_are_reported_per_estimate(recordings):
@@ -219,9 +253,8 @@ def test_the_gyro_angle_is_one_quantity_everywhere_on_a_recording_with_a_reset(t
             for _, _, m in make_reader(f).iter_messages(topics=[layout.TILT.topic])
         ]
     restart = int(np.argmax(inputs.boot == 1))
-    # (Boot 0 is converted here with the last boot's calibration, which the file's one
-    # tiltlog.device record holds; the recorder used boot 0's own: that is the next issue.)
-    assert ["%.9g" % v for v in replayed[restart:]] == ["%.9g" % v for v in tilt[restart:]]
+    # each boot converted with its own calibration, as the recorder did while recording
+    assert ["%.9g" % v for v in replayed] == ["%.9g" % v for v in tilt]
     assert replayed[restart] == inputs.acc_angle[restart]
     # and it integrates the rate over the device clock from there, by hand
     by_hand = inputs.acc_angle[restart] + np.cumsum(

@@ -39,6 +39,8 @@ SCENARIOS = {  # name -> (scenario, options); shorter than the study where the s
     "wheel": ("wheel", {"duration": "20", "rpm": f"{RPM:g}"}),
     # the study's Exp 5 failure: the firmware integrates the y gyro, the wheel turns about x
     "wheel_y": ("wheel", {"duration": "12", "rpm": f"{RPM:g}", "gyro_axis": "1"}),
+    # the same on fixed angles: the gyro angle's holds end up −29.5, −44.5, −59.4° off
+    "angles_y": ("angles", {"gyro_axis": "1"}),  # the defaults: 10 s holds, 3 s moves
 }
 
 
@@ -233,6 +235,22 @@ def test_a_board_integrating_the_wrong_gyro_axis_is_warned_about(sim):
     assert result.metrics["periodic"]["gyro"].kind == "oscillation"
 
 
+@pytest.mark.parametrize("name", ["angles", "steps"])
+def test_the_axis_check_runs_by_default_wherever_the_board_moves(sim, name):
+    """Judged on the moves, not averaged over the holds (it said "inconclusive" on angles)."""
+    axis = sim.result(name).metrics["axis"]
+    assert (axis.status, axis.best_axis, axis.best_sign) == ("ok", "x", 1), axis.message
+
+
+def test_the_wrong_gyro_axis_is_found_on_fixed_angles_too(sim):
+    result = sim.result("angles_y")
+    errors = [h.error_deg for h in result.metrics["accuracy"]["gyro"]]
+    assert errors[1:] == pytest.approx([-30, -45, -60], abs=2)  # the gyro saw nothing
+    axis = result.metrics["axis"]
+    assert (axis.status, axis.configured_axis, axis.best_axis) == ("mismatch", "y", "x")
+    assert any("+x does" in w for w in result.warnings)
+
+
 # ---- the board's own filter ------------------------------------------------------------------
 
 
@@ -245,6 +263,61 @@ def test_host_replay_reproduces_the_simulated_boards_angles_bit_for_bit(sim, nam
     assert match.precision == "float64"
     assert match.identical / match.compared >= 0.999, match.sentence()
     assert match.max_abs_diff_deg < 1e-4
+
+
+# ---- board resets: each boot with its own calibration --------------------------------------
+
+
+def _rmse(error: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(error**2)))
+
+
+@pytest.mark.parametrize("reset_s", [2.0, 4.1])
+def test_each_boot_is_converted_filtered_and_reproduced_with_its_own_calibration(tmp_path, reset_s):
+    """A reset during the first hold (2.0 s) and one during the first move (4.1 s: the board
+    calibrates while it turns, as in the README's faulty.mcap). Before, every boot was converted
+    with the last boot's gyro bias: boot 0's gyro angle was 353× worse than the clean file's at
+    4.1 s, its Kalman 21×, and the board reproduction was 0.3 % bit-identical on boot 0."""
+    options = {"seed": "1", "hold": "4", "move": "0.3"}
+    clean, reset = tmp_path / "clean.mcap", tmp_path / "reset.mcap"
+    simulate_to_file("steps", clean, options=options)
+    simulate_to_file("steps", reset, options={**options, "faults": f"reset:{reset_s:g}"})
+    c = replay_recording(prepare(open_recording(clean)))
+    inputs = prepare(open_recording(reset))
+    r = replay_recording(inputs)
+    assert [s.boot for s in inputs.spans] == [0, 1]
+    biases = [s.device.gyro_bias_x for s in inputs.spans]
+    assert biases[0] != biases[1]  # each boot calibrated itself
+    restart = inputs.spans[1].lo
+    # the board's filter, re-run per boot with that boot's parameters, bit for bit on each
+    match = r.board_match
+    assert [(b, n == same) for b, n, same in match.per_boot] == [(0, True), (1, True)]
+    truth_c = prepare(open_recording(clean)).truth
+    for name in ("acc", "gyro", "board", "kalman"):
+        # boot 0 lies on the same device clock as the clean file: the same error
+        before = _rmse(r.estimates[name][:restart] - inputs.truth[:restart])
+        assert before <= 1.1 * _rmse(c.estimates[name][:restart] - truth_c[:restart]), name
+    # every filter starts over at the reset from that sample's accelerometer angle, as the
+    # board's does
+    assert r.estimates["gyro"][restart] == inputs.acc_angle[restart]
+    assert r.estimates["kalman"][restart] == inputs.acc_angle[restart]
+    jumped = [w for w in r.warnings if "gyro calibration differs" in w]
+    if reset_s == 2.0:
+        assert not jumped
+        # after the reset: the same scenario time lies at the end of both files
+        tail = len(inputs.t) - restart
+        for name in ("acc", "board", "kalman"):
+            after = _rmse(r.estimates[name][restart:] - inputs.truth[restart:])
+            assert after <= 1.1 * _rmse(c.estimates[name][-tail:] - truth_c[-tail:]), name
+        # the gyro angle restarts at one accelerometer sample: its offset is that sample's
+        # noise (the acc angle's std), on top of the clean file's error over the same stretch
+        after = _rmse(r.estimates["gyro"][restart:] - inputs.truth[restart:])
+        acc_noise = float(np.std(inputs.acc_angle[:restart] - inputs.truth[:restart]))
+        assert after <= 1.1 * _rmse(c.estimates["gyro"][-tail:] - truth_c[-tail:]) + 3 * acc_noise
+    else:  # calibrated while turning: boot 1 is off on the board too, and replay says so
+        assert (
+            len(jumped) == 1 and "Boot 1" in jumped[0] and "moving while it calibrated" in jumped[0]
+        )
 
 
 # ---- outputs and tuning ----------------------------------------------------------------------

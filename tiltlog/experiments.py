@@ -104,12 +104,12 @@ _FACTS = {
     # Noise over the whole series would mix in the moves; each hold's std (noise while holding)
     # is part of the accuracy result.
     Experiment.ANGLES: _Facts(
-        3, "Experiment 3 — fixed angles", ("accuracy",), steps_between_holds=True
+        3, "Experiment 3 — fixed angles", ("accuracy", "axis"), steps_between_holds=True
     ),
     Experiment.STEPS: _Facts(
         4,
         "Experiment 4 — steps between fixed angles",
-        ("steps", "accuracy"),
+        ("steps", "accuracy", "axis"),
         steps_between_holds=True,
     ),
     Experiment.WHEEL: _Facts(

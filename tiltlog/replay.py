@@ -12,12 +12,12 @@ Pure computation over arrays: no printing, no files written (tiltlog.outputs doe
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from tiltlog.errors import ConfigError, ReplayError
+from tiltlog.errors import ConfigError, DataError, ReplayError
 from tiltlog.estimation.angles import unwrap_deg, wrapped_difference
 from tiltlog.estimation.baselines import ComplementaryConfig, complementary_filter
 from tiltlog.estimation.sweep import config_label
@@ -31,14 +31,13 @@ from tiltlog.kalman import (
     kalman_filter,
 )
 from tiltlog.metrics.holds import Hold
-from tiltlog.metrics.noise import kalman_convergence
+from tiltlog.metrics.noise import settled_mask
 from tiltlog.metrics.references import recording_holds
 from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
 from tiltlog.recording.reader import Recording
 from tiltlog.recording.session import Session
 from tiltlog.wire import units
-from tiltlog.wire.clock import boot_spans
-from tiltlog.wire.device_info import AXES, DeviceInfo
+from tiltlog.wire.device_info import AXES, DeviceInfo, DeviceSpan
 
 FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (imufusion)
 
@@ -51,6 +50,9 @@ class ReplayOptions:
     precision: str = "float64"
     metrics: tuple[str, ...] | None = None  # None: the experiment's defaults
     unwrap: bool | None = None  # None: unwrap for the wheel, where the angle passes ±180°
+    # noise counts from this device second for every estimate; None: each estimate from the
+    # end of its own filter's start-up (the baselines from the board's), per boot
+    score_from_s: float | None = None
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.filters if f not in FILTERS]
@@ -59,6 +61,8 @@ class ReplayOptions:
         if not self.configs and "kalman" in self.filters:
             raise ConfigError("The Kalman filter needs at least one configuration.")
         ComplementaryConfig(alpha=self.alpha)  # validates alpha
+        if self.score_from_s is not None and not self.score_from_s >= 0:
+            raise ConfigError(f"--from must be 0 s or later, not {self.score_from_s:g} s.")
 
 
 @dataclass(frozen=True)
@@ -67,12 +71,13 @@ class ReplayInputs:
 
     path: Path
     session: Session
-    device: DeviceInfo
+    device: DeviceInfo  # the latest device record: names and axes for reports
+    spans: tuple[DeviceSpan, ...]  # each boot (and device record) with its own calibration
     t: np.ndarray  # s, device clock since the first sample
     device_time_ns: np.ndarray  # the same, in integer ns (monotonic across board resets)
     dt: np.ndarray  # s, the interval ending at each sample (dt[0] = 0, unused)
     acc_angle: np.ndarray  # degrees, atan2 of the configured axes
-    gyro_rate: np.ndarray  # °/s, the configured axis and sign, calibrated bias removed
+    gyro_rate: np.ndarray  # °/s, the configured axis and sign, its boot's calibrated bias removed
     gyro_xyz: np.ndarray  # (n, 3) °/s, bias not removed
     raw: np.ndarray  # (n, 7) int16 as recorded
     t_us: np.ndarray
@@ -95,6 +100,7 @@ class BoardMatch:
     max_abs_diff_deg: float
     rms_diff_deg: float
     frames_lost: int  # on the link: samples the board filtered that the host never got
+    per_boot: tuple[tuple[int, int, int], ...] = ()  # (boot, compared, identical) per stretch
 
     def sentence(self) -> str:
         share = 100.0 * self.identical / self.compared if self.compared else 0.0
@@ -104,6 +110,11 @@ class BoardMatch:
             f"samples bit-identical, max |difference| {self.max_abs_diff_deg:.3g}°, "
             f"RMS {self.rms_diff_deg:.3g}°"
         )
+        if len(self.per_boot) > 1:
+            text += " (" + ", ".join(
+                f"boot {b}: {100.0 * same / count if count else 0.0:.1f} %"
+                for b, count, same in self.per_boot
+            ) + ")"  # fmt: skip
         if self.frames_lost:
             text += f" ({self.frames_lost} frames lost on the link: the board's state differs)"
         return text
@@ -121,9 +132,12 @@ class TrialResult:
     metrics: dict
     board_match: BoardMatch | None
     warnings: tuple[str, ...]
-    settled_s: float
+    settled_s: float  # the baselines' noise window starts here (the board filter's start-up)
+    noise_from_s: dict  # estimate -> device second its noise window starts (then per boot)
+    noise_window: str  # how the windows were chosen, for the report
     estimates: dict = field(repr=False)  # name -> angle series (not in JSON)
     bias: dict = field(repr=False)  # Kalman label -> final bias estimate, °/s
+    bias_series: dict = field(repr=False)  # Kalman label -> bias estimate at each sample, °/s
     t: np.ndarray = field(repr=False)
 
 
@@ -131,6 +145,7 @@ def prepare(recording: Recording) -> ReplayInputs:
     """Filter inputs from a recording's raw counts (the lossless source)."""
     device = recording.require_device()
     samples = recording.load_samples()
+    spans = recording.device_spans(samples)
     session = Session.from_metadata(recording.session)
     t = samples.time_s
     truth_rec = recording.load_truth()
@@ -141,12 +156,13 @@ def prepare(recording: Recording) -> ReplayInputs:
         path=recording.path,
         session=session,
         device=device,
+        spans=spans,
         t=t,
         device_time_ns=samples.device_time_ns,
         dt=units.sample_intervals_s(samples.device_time_ns),
-        acc_angle=units.acc_angle_deg(samples.raw, device),
-        gyro_rate=units.tilt_rate_dps(samples.raw, device),
-        gyro_xyz=units.gyro_dps(samples.raw, device),
+        acc_angle=units.per_span(units.acc_angle_deg, samples.raw, spans),
+        gyro_rate=units.per_span(units.tilt_rate_dps, samples.raw, spans),
+        gyro_xyz=units.per_span(units.gyro_dps, samples.raw, spans),
         raw=samples.raw,
         t_us=samples.t_us,
         boot=samples.boot,
@@ -162,15 +178,17 @@ def prepare(recording: Recording) -> ReplayInputs:
 def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> TrialResult:
     """Runs every estimate and the metrics; see the module docstring."""
     unwrap = unwraps(inputs, options)
-    estimates, labels, bias = _estimates(inputs, options, unwrap)
+    estimates, labels, bias, bias_series = _estimates(inputs, options, unwrap)
     configs = options.configs if "kalman" in options.filters else ()
-    settled, warnings = _scoring_start(inputs, configs)
+    windows, window_text, warnings = noise_windows(inputs, dict(zip(labels, configs)),
+                                                   estimates, options.score_from_s)  # fmt: skip
     metrics = _metrics(inputs, options, estimates, bias.get(labels[0]) if labels else None,
-                       settled, unwrap)  # fmt: skip
+                       windows, unwrap)  # fmt: skip
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
     warnings.extend(saturation_warnings(inputs))
+    warnings.extend(boot_warnings(inputs))
     t = inputs.t
     return TrialResult(
         path=inputs.path,
@@ -183,9 +201,12 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
         metrics=metrics,
         board_match=board_reproduction(inputs),
         warnings=tuple(warnings),
-        settled_s=float(t[settled]) if len(t) else 0.0,
+        settled_s=_first_time(t, windows.get("acc")),
+        noise_from_s={name: _first_time(t, mask) for name, mask in windows.items()},
+        noise_window=window_text,
         estimates=estimates,
         bias=bias,
+        bias_series=bias_series,
         t=t,
     )
 
@@ -202,10 +223,40 @@ def run_kalman(
     *,
     precision: str = "float64",
     unwrap: bool = False,
+    keep_history: bool = False,
 ) -> KalmanResult:
-    """The Kalman configurations over a recording, one vectorised pass (replay and tune)."""
-    return kalman_filter(inputs.acc_angle, inputs.gyro_rate, inputs.dt, configs,
-                         precision=precision, unwrap_output=unwrap)  # fmt: skip
+    """The Kalman configurations over a recording, one vectorised pass per boot (replay and
+    tune). The filters start over at each boot's first sample, as the board's does."""
+    parts = [
+        kalman_filter(
+            inputs.acc_angle[s.lo : s.hi],
+            inputs.gyro_rate[s.lo : s.hi],
+            inputs.dt[s.lo : s.hi],
+            configs,
+            precision=precision,
+            unwrap_output=unwrap,
+            keep_history=keep_history,
+        )
+        for s in inputs.spans
+        if s.hi > s.lo
+    ]
+    if len(parts) == 1:
+        return parts[0]
+    if not parts:
+        raise ReplayError(f"{inputs.path} has no samples to filter.")
+    last = parts[-1]
+    return replace(
+        last,
+        angle=np.concatenate([p.angle for p in parts], axis=1),
+        bias=np.concatenate([p.bias for p in parts], axis=1) if keep_history else None,
+        gain=np.concatenate([p.gain for p in parts], axis=1) if keep_history else None,
+    )
+
+
+def _per_span(inputs: ReplayInputs, estimate) -> np.ndarray:
+    """``estimate(span)`` for each boot, concatenated: a filter that starts over at each."""
+    return np.concatenate([np.asarray(estimate(s), dtype=np.float64)
+                           for s in inputs.spans])  # fmt: skip
 
 
 def _estimates(
@@ -223,45 +274,94 @@ def _estimates(
     }
     labels: tuple[str, ...] = ()
     bias: dict[str, float] = {}
+    bias_series: dict[str, np.ndarray] = {}
     configs = options.configs if "kalman" in options.filters else ()
     if configs:
-        result = run_kalman(inputs, configs, precision=options.precision, unwrap=unwrap)
+        result = run_kalman(inputs, configs, precision=options.precision, unwrap=unwrap,
+                            keep_history=True)  # fmt: skip
         labels = tuple(_kalman_name(c, len(configs)) for c in configs)
-        for label, angle, b in zip(labels, result.angle, result.final_bias):
-            estimates[label] = np.asarray(angle, dtype=np.float64)
-            bias[label] = float(b)
+        for i, label in enumerate(labels):
+            estimates[label] = np.asarray(result.angle[i], dtype=np.float64)
+            bias[label] = float(result.final_bias[i])
+            bias_series[label] = np.asarray(result.bias[i], dtype=np.float64)
     if "ahrs" in options.filters:
         estimates["ahrs"] = _ahrs_tilt(inputs, unwrap)
     if "complementary" in options.filters:
-        estimates["complementary"] = complementary_filter(
-            inputs.acc_angle,
-            inputs.gyro_rate,
-            inputs.dt,
-            ComplementaryConfig(alpha=options.alpha),
-            unwrap_output=unwrap,
+        config = ComplementaryConfig(alpha=options.alpha)
+        estimates["complementary"] = _per_span(
+            inputs,
+            lambda s: complementary_filter(inputs.acc_angle[s.lo : s.hi],
+                                           inputs.gyro_rate[s.lo : s.hi], inputs.dt[s.lo : s.hi],
+                                           config, unwrap_output=unwrap),
+        )  # fmt: skip
+    return estimates, labels, bias, bias_series
+
+
+BASELINES = ("acc", "gyro", "board", "complementary", "ahrs")  # scored from the board's window
+
+
+def noise_windows(
+    inputs: ReplayInputs,
+    kalman: dict[str, KalmanConfig],
+    estimates,
+    from_s: float | None = None,
+) -> tuple[dict[str, np.ndarray], str, list[str]]:
+    """Which samples each estimate's noise counts, how they were chosen, and warnings.
+
+    Each Kalman configuration is scored after its own start-up in each boot
+    (tiltlog.metrics.noise.settled_mask); the baselines after the board filter's (the study's
+    "after the Kalman filter adjusted"), from each boot's own parameters. So an estimate's
+    window depends on the recording and on itself only, never on the other configurations of
+    a sweep. ``from_s`` (--from) gives every estimate the same window instead.
+    """
+    t = inputs.t
+    if from_s is not None:
+        mask = t >= from_s
+        if np.count_nonzero(mask) < 4:
+            raise ConfigError(
+                f"--from {from_s:g} s leaves fewer than 4 samples; {inputs.path} lasts "
+                f"{t[-1] if len(t) else 0:.1f} s."
+            )
+        return {name: mask for name in estimates}, f"from {from_s:g} s (--from)", []
+    starts = [s.lo for s in inputs.spans]
+    board = settled_mask(inputs.dt, starts, [
+        KalmanConfig(q_angle=s.device.q_angle, q_bias=s.device.q_bias, r_measure=s.device.r_measure)
+        for s in inputs.spans
+    ])  # fmt: skip
+    windows, unsettled = {}, []
+    for name in estimates:
+        config = kalman.get(name)
+        mask = board if config is None else settled_mask(inputs.dt, starts, [config] * len(starts))
+        if np.count_nonzero(mask) < len(t) / 2:  # too short to leave the start-up out
+            unsettled.append((name, float(np.sum(inputs.dt[: int(np.argmax(mask))]))))
+            mask = np.ones(len(t), dtype=bool)
+        windows[name] = mask
+    text = "each after its own filter's start-up" + (" in each boot" if len(starts) > 1 else "")
+    warnings = []
+    if unsettled:
+        texts = list(dict.fromkeys(_estimate_text(name) for name, _ in unsettled))
+        names = ", ".join(texts[:3])
+        more = f" and {len(texts) - 3} more" if len(texts) > 3 else ""
+        needed = max(s for _, s in unsettled)
+        warnings.append(
+            f"The recording ({t[-1]:.1f} s) is too short to leave out the start-up of "
+            f"{names}{more} (up to {needed:.1f} s); their noise figures include it. Record at "
+            f"least {2 * needed:.0f} s, or choose the window with --from."
         )
-    return estimates, labels, bias
+    return windows, text, warnings
 
 
-def _scoring_start(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> tuple[int, list]:
-    """The first sample the noise figures count (after the slowest Kalman start-up), and a
-    warning when the recording is too short to leave that start-up out."""
-    settled = max(
-        (kalman_convergence(inputs.dt, c, n_samples=len(inputs.t)).index for c in configs),
-        default=0,
-    )
-    if settled <= len(inputs.t) // 2:
-        return settled, []
-    # Too short to leave the start-up out: score it all, and say so.
-    needed = float(np.sum(inputs.dt[: min(settled, len(inputs.dt))]))
-    return 0, [
-        f"The recording ({inputs.t[-1]:.1f} s) is too short to leave out the Kalman "
-        f"filter's start-up ({needed:.1f} s); its noise figures include it. Record at least "
-        f"{2 * needed:.0f} s."
-    ]
+def _estimate_text(name: str) -> str:
+    return "the board's filter" if name in BASELINES else name
 
 
-def _metrics(inputs, options, estimates, kalman_bias, settled: int, unwrap: bool) -> dict:
+def _first_time(t: np.ndarray, mask: np.ndarray | None) -> float:
+    if not len(t):
+        return 0.0
+    return float(t[int(np.argmax(mask))]) if mask is not None and mask.any() else float(t[0])
+
+
+def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool) -> dict:
     """The experiment's metrics (or those asked for), and the truth where there is one."""
     truth = inputs.truth
     if truth is not None and unwrap:
@@ -269,22 +369,10 @@ def _metrics(inputs, options, estimates, kalman_bias, settled: int, unwrap: bool
     names = list(metric_names(inputs.session.experiment, options.metrics))
     if truth is not None and "truth" not in names:
         names.append("truth")
-    metrics = compute_metrics(
-        names,
-        MetricInputs(
-            t=inputs.t,
-            estimates=estimates,
-            gyro_rate=inputs.gyro_rate,
-            gyro_xyz=inputs.gyro_xyz,
-            gyro_axis=AXES[inputs.device.gyro_axis],
-            gyro_sign=inputs.device.gyro_sign,
-            settled_index=settled,
-            kalman_bias_dps=kalman_bias,
-            holds=inputs.holds,
-            references=inputs.references,
-            truth=truth,
-        ),
-    )
+    try:
+        metrics = _compute(names, inputs, estimates, kalman_bias, windows, truth)
+    except DataError as err:  # the metric cannot be computed on this recording: say which
+        raise ReplayError(f"{inputs.path}: {err}") from err
     if "accuracy" in metrics and not any(
         h.error_deg is not None for holds in metrics["accuracy"].values() for h in holds
     ):
@@ -296,12 +384,31 @@ def _metrics(inputs, options, estimates, kalman_bias, settled: int, unwrap: bool
     return metrics
 
 
+def _compute(names, inputs, estimates, kalman_bias, windows, truth) -> dict:
+    return compute_metrics(
+        names,
+        MetricInputs(
+            t=inputs.t,
+            estimates=estimates,
+            gyro_rate=inputs.gyro_rate,
+            gyro_xyz=inputs.gyro_xyz,
+            gyro_axis=AXES[inputs.device.gyro_axis],
+            gyro_sign=inputs.device.gyro_sign,
+            noise_windows=windows,
+            kalman_bias_dps=kalman_bias,
+            holds=inputs.holds,
+            references=inputs.references,
+            truth=truth,
+        ),
+    )
+
+
 def _kalman_name(config: KalmanConfig, count: int) -> str:
     return "kalman" if count == 1 else f"kalman[{config_label(config)}]"
 
 
 def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
-    """The board's own filter re-run from HELLO's parameters, per boot, in both precisions.
+    """The board's own filter re-run from each boot's HELLO parameters, in both precisions.
 
     A real RP2040 computes in float32 (MicroPython's floats); the simulator runs the same
     firmware on CPython, in float64. Both replays are compared with the board's angles and the
@@ -310,72 +417,80 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
     were still filtered on the board, so after a loss the two can differ; the losses are
     reported with the match.
     """
-    device = inputs.device
     n = len(inputs.t)
     if n < 2:
         return None
-    config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias, r_measure=device.r_measure)
     board = inputs.board_angle.astype(np.float32)
-    spans = boot_spans(inputs.boot)
     matches = []
-    for precision, (acc, rate, dt) in _board_inputs(inputs).items():
+    for precision in ("float32", "float64"):
         replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
-        for lo, hi in spans:
+        for span in inputs.spans:
+            lo, hi, device = span.lo, span.hi, span.device
+            acc, rate, dt = _board_inputs(inputs, span, precision)
             if hi - lo < 2:
-                replayed[lo:hi] = acc[lo:hi]
+                replayed[lo:hi] = acc
                 continue
-            result = kalman_filter(
-                acc[lo:hi], rate[lo:hi], dt[lo:hi], config, precision=precision, unwrap_output=True
-            )
+            config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias,
+                                  r_measure=device.r_measure)  # fmt: skip
+            result = kalman_filter(acc, rate, dt, config, precision=precision, unwrap_output=True)
             replayed[lo:hi] = result.angle[0]
         diff = wrapped_difference(replayed, board)
+        same = replayed == board
         matches.append(
             BoardMatch(
                 precision=precision,
                 compared=n,
-                identical=int(np.count_nonzero(replayed == board)),
+                identical=int(np.count_nonzero(same)),
                 max_abs_diff_deg=float(np.max(np.abs(diff))),
                 rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
                 frames_lost=inputs.frames_lost,
+                per_boot=tuple(
+                    (s.boot, s.hi - s.lo, int(np.count_nonzero(same[s.lo : s.hi])))
+                    for s in inputs.spans
+                ),
             )
         )
     return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))
 
 
-def _board_inputs(inputs: ReplayInputs) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The board filter's inputs (acc angle, rate, dt) as an RP2040 computes them (float32) and
-    as the simulator's CPython does (float64), from the raw counts and the board's own ticks."""
-    device = inputs.device
-    raw = inputs.raw
+def _board_inputs(
+    inputs: ReplayInputs, span: DeviceSpan, precision: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The board filter's inputs (acc angle, rate, dt) over one boot as an RP2040 computes them
+    (float32) or as the simulator's CPython does (float64), from the raw counts, that boot's
+    calibration and the board's own ticks."""
+    device = span.device
+    raw = inputs.raw[span.lo : span.hi]
     # dt as the board's loop takes it: ticks_diff of its own µs clock, not the host's unwrap
-    t_us = inputs.t_us.astype(np.int64)
+    t_us = inputs.t_us[span.lo : span.hi].astype(np.int64)
     period = device.ticks_period
-    dt_us = np.diff(t_us, prepend=t_us[0]) % period
+    dt_us = np.diff(t_us, prepend=t_us[:1]) % period
     dt_us[dt_us > period // 2] -= period
     dt_us = np.maximum(dt_us, 1)
-    return {
-        "float32": (
-            board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis]),
-            board_gyro_rate(
-                raw[:, units.GX + device.gyro_axis],
-                bias_counts=device.gyro_bias_counts[device.gyro_axis],
-                lsb_per_dps=device.gyro_lsb_per_dps,
-                sign=device.gyro_sign,
-            ),
-            board_dt(dt_us),
-        ),
+    if precision == "float64":
         # the firmware's own formulas in Python floats: units.py follows them exactly
-        "float64": (inputs.acc_angle, inputs.gyro_rate, dt_us / 1e6),
-    }
+        lo, hi = span.lo, span.hi
+        return inputs.acc_angle[lo:hi], inputs.gyro_rate[lo:hi], dt_us / 1e6
+    return (
+        board_acc_angle(raw[:, device.acc_num_axis], raw[:, device.acc_den_axis]),
+        board_gyro_rate(
+            raw[:, units.GX + device.gyro_axis],
+            bias_counts=device.gyro_bias_counts[device.gyro_axis],
+            lsb_per_dps=device.gyro_lsb_per_dps,
+            sign=device.gyro_sign,
+        ),
+        board_dt(dt_us),
+    )
 
 
 def saturation_warnings(inputs: ReplayInputs) -> list[str]:
     """Sentences for sensors that hit the end of their range: the counts there are clipped."""
     out = []
-    device = inputs.device
+    gyro = "/".join(f"±{r}" for r in sorted({s.device.gyro_range_dps for s in inputs.spans}))
+    accel = "/".join(f"±{r}" for r in sorted({s.device.accel_range_g for s in inputs.spans}))
     for name, cols, full_scale in (
-        ("gyro", slice(units.GX, units.GZ + 1), f"±{device.gyro_range_dps} °/s"),
-        ("accelerometer", slice(units.AX, units.AZ + 1), f"±{device.accel_range_g} g"),
+        ("gyro", slice(units.GX, units.GZ + 1), f"{gyro} °/s"),
+        ("accelerometer", slice(units.AX, units.AZ + 1), f"{accel} g"),
     ):
         block = inputs.raw[:, cols]
         clipped = int(np.count_nonzero(np.any((block >= 32767) | (block <= -32768), axis=1)))
@@ -384,6 +499,40 @@ def saturation_warnings(inputs: ReplayInputs) -> list[str]:
                 f"The {name} saturated on {clipped} samples (its range is {full_scale}): "
                 f"angles through those stretches are wrong; set a larger range in "
                 f"firmware/config.py for motions this fast."
+            )
+    return out
+
+
+# A board's zero-rate offset hardly changes between boots (a few tenths of a °/s with the die's
+# temperature); a jump larger than this between calibrations means the board moved during one.
+CALIBRATION_JUMP_DPS = 1.0
+
+
+def boot_warnings(inputs: ReplayInputs) -> list[str]:
+    """Sentences for boots whose calibration cannot be trusted: no HELLO of their own, or a
+    gyro bias far from the previous boot's (the board moved while it calibrated)."""
+    out = []
+    for previous, span in zip(inputs.spans, inputs.spans[1:]):
+        if span.boot == previous.boot:
+            continue
+        if not span.own:
+            out.append(
+                f"Boot {span.boot} has no HELLO of its own (it was lost on the link): its "
+                f"samples are converted with boot {previous.boot}'s calibration, whose gyro bias "
+                "is probably wrong for it."
+            )
+            continue
+        axis = span.device.gyro_axis
+        jump = abs(
+            span.device.gyro_bias_counts[axis] - previous.device.gyro_bias_counts[axis]
+        ) / float(span.device.gyro_lsb_per_dps)
+        if jump > CALIBRATION_JUMP_DPS:
+            out.append(
+                f"Boot {span.boot}'s gyro calibration differs from boot {previous.boot}'s by "
+                f"{jump:.1f} °/s on the {AXES[axis]} axis: the board was probably moving while it "
+                f"calibrated after the reset, so the gyro angle and the filters in boot "
+                f"{span.boot} are off (from {inputs.t[span.lo]:.1f} s); keep the board still for "
+                "the first second after a reset."
             )
     return out
 
@@ -399,7 +548,14 @@ def _ahrs_tilt(inputs: ReplayInputs, unwrap: bool) -> np.ndarray:
             "The ahrs filter gives roll (x) and pitch (y); this board tilts "
             f"about {AXES[device.gyro_axis]}."
         )
-    result = orientation(inputs.gyro_xyz, units.accel_g(inputs.raw, device), inputs.dt)
-    angle = result.roll if device.gyro_axis == 0 else result.pitch
-    angle = device.gyro_sign * np.asarray(angle, dtype=np.float64)
+
+    def tilt(span: DeviceSpan) -> np.ndarray:
+        lo, hi = span.lo, span.hi
+        accel = units.accel_g(inputs.raw[lo:hi], span.device)
+        result = orientation(inputs.gyro_xyz[lo:hi], accel, inputs.dt[lo:hi])
+        return span.device.gyro_sign * np.asarray(
+            result.roll if device.gyro_axis == 0 else result.pitch, dtype=np.float64
+        )
+
+    angle = _per_span(inputs, tilt)  # the AHRS starts over at each boot
     return unwrap_deg(angle) if unwrap else angle

@@ -60,7 +60,7 @@ def test_its_acc_noise_is_the_studys_metric_computed_from_its_own_csv(demo):
     folder, stdout = demo
     table = pd.read_csv(folder / "static-trial1.csv")
     facts = json.loads(run("replay", str(folder / "static-trial1.mcap"), "--json").stdout)
-    settled_s = facts["trials"][0]["settled_s"]
+    settled_s = facts["trials"][0]["noise_from_s"]["acc"]  # the board filter's start-up
     acc = table.loc[table["time_s"] >= settled_s - 1e-9, "angle_acc_deg"]
     q1, q3 = acc.quantile(0.25), acc.quantile(0.75)
     fence = 1.5 * (q3 - q1)
@@ -69,7 +69,8 @@ def test_its_acc_noise_is_the_studys_metric_computed_from_its_own_csv(demo):
     expected = float(np.std(kept.to_numpy(), ddof=1))
     printed = _row(stdout, "Exp 1 static, short (tiltlog)")[0]
     assert printed == pytest.approx(expected, abs=0.0005)
-    assert re.search(rf"angle_acc\s+{expected:.3f}\s", stdout)  # the Exp 1 table says the same
+    # the Exp 1 table says the same, after its window's start ("from s")
+    assert re.search(rf"angle_acc\s+{settled_s:.1f}\s+{expected:.3f}\s", stdout)
 
 
 def test_a_second_run_does_not_overwrite_the_folder_without_force(demo):

@@ -249,7 +249,9 @@ def test_compute_metrics_for_a_long_static_recording():
     inputs = MetricInputs(
         t=t,
         estimates={"acc": acc, "gyro": gyro_angle, "kalman": run.angle[0]},
-        settled_index=kalman_convergence(dt).index,
+        noise_windows=dict.fromkeys(
+            ("acc", "gyro", "kalman"), t >= t[kalman_convergence(dt).index]
+        ),
         kalman_bias_dps=float(run.final_bias[0]),
     )
     results = compute_metrics(metric_names(Experiment.LONG), inputs)

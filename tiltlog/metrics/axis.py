@@ -6,6 +6,10 @@ taken the short way round at every step so a rotation through ±180° is no jump
 smoothed by the same moving average first: differentiating a noisy accelerometer angle amplifies
 its noise, and the smoothing keeps the motion while averaging that noise away.
 
+Only the samples where the accelerometer angle moves count (smoothed rate above
+``min_motion_dps``): a recording that holds still for most of its length (the study's Exp 3 and
+4, holds with short moves between them) is judged on its moves, not averaged away by its holds.
+
 The score of each axis and sign is the share of the acc-derived rate's mean square that the gyro
 rate explains as it is (unit gain): 1 − mean((acc_rate − sign·gyro)²) / mean(acc_rate²). Unlike a
 correlation it keeps the mean and the magnitude: a wheel turning at a steady speed has a nearly
@@ -30,7 +34,8 @@ Status = Literal["ok", "mismatch", "inconclusive"]
 @dataclass(frozen=True, kw_only=True)
 class AxisCheckOptions:
     smoothing_s: float = 0.25  # moving-average window applied to both rates
-    min_motion_dps: float = 5.0  # RMS of the smoothed acc-derived rate below: static
+    min_motion_dps: float = 5.0  # a smoothed acc-derived rate below this is not a move
+    min_moving_s: float = 0.5  # less motion than this in all: static, nothing to match
     min_score: float = 0.5  # a best score below this matches nothing convincingly
 
 
@@ -74,12 +79,13 @@ def check_gyro_axis(
             message=message,
         )
 
-    motion_rms, scores = axis_scores(gyro_xyz, acc_angle, t, options)
-    if motion_rms < options.min_motion_dps:
+    moving_s, scores = axis_scores(gyro_xyz, acc_angle, t, options)
+    if not scores:
         return verdict(
             "inconclusive",
-            f"Axis check inconclusive: the accelerometer angle barely moves (rate RMS "
-            f"{motion_rms:.2f} °/s), so no gyro axis can be matched against it.",
+            f"Axis check inconclusive: the accelerometer angle barely moves (faster than "
+            f"{options.min_motion_dps:g} °/s for {moving_s:.2f} s in all), so no gyro axis can be "
+            "matched against it.",
             {},
         )
     best = max(scores, key=scores.__getitem__)
@@ -111,8 +117,8 @@ def check_gyro_axis(
 def axis_scores(
     gyro_xyz: np.ndarray, acc_angle: np.ndarray, t: np.ndarray, options: AxisCheckOptions
 ) -> tuple[float, dict[str, float]]:
-    """(RMS of the smoothed acc-derived rate, °/s; the score of each axis and sign, "+x" …),
-    the scores empty when there is too little motion to score (see the module docstring)."""
+    """(seconds the accelerometer angle moves; the score of each axis and sign, "+x" …, over
+    those samples), the scores empty when there is too little motion (module docstring)."""
     gyro = np.asarray(gyro_xyz, dtype=float)
     acc = np.asarray(acc_angle, dtype=float)
     times = np.asarray(t, dtype=float)
@@ -120,19 +126,22 @@ def axis_scores(
         raise DataError("The axis check needs (n, 3) gyro rates, n acc angles and n times.")
     if len(times) < 3 or np.any(np.diff(times) <= 0):
         raise DataError("The axis check needs at least 3 samples with increasing times.")
-    window = max(1, int(round(options.smoothing_s / float(np.median(np.diff(times))))))
+    step = float(np.median(np.diff(times)))
+    window = max(1, int(round(options.smoothing_s / step)))
     acc_rate = _smooth(np.gradient(unwrap_deg(acc), times), window)
-    motion_rms = float(np.sqrt(np.mean(acc_rate**2)))
-    if motion_rms < options.min_motion_dps:
-        return motion_rms, {}
-    mean_square = motion_rms**2
-    gyro_rates = [_smooth(gyro[:, k], window) for k in range(3)]
+    moving = np.abs(acc_rate) > options.min_motion_dps
+    moving_s = float(np.count_nonzero(moving)) * step
+    if moving_s < options.min_moving_s:
+        return moving_s, {}
+    acc_rate = acc_rate[moving]
+    mean_square = float(np.mean(acc_rate**2))
+    gyro_rates = [_smooth(gyro[:, k], window)[moving] for k in range(3)]
     scores = {
         _name(axis, sign): 1.0 - float(np.mean((acc_rate - sign * rate) ** 2)) / mean_square
         for axis, rate in zip(AXES, gyro_rates)
         for sign in (1, -1)
     }
-    return motion_rms, scores
+    return moving_s, scores
 
 
 def _name(axis: str, sign: int) -> str:

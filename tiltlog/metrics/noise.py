@@ -5,7 +5,7 @@ excluding Tukey outliers (outside Q1 − 1.5·IQR, Q3 + 1.5·IQR). Here the star
 is not eyeballed but derived from the filter itself (:func:`kalman_convergence`):
 
 1. the gain K0 depends only on dt and the noise parameters, not on the data, so it is computed
-   exactly; it has settled once it stays within 1 % of its final value;
+   exactly; it has settled once it stays within 1 % of the steady filter's gain;
 2. from then on an initial error decays like the slowest closed-loop mode of the steady filter,
    ``A = (I − K H) F``; the transient is gone once that mode has shrunk to 1 %.
 
@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,7 +43,7 @@ class Convergence:
     index: int  # first sample after the filter's start-up transient (gain + error decay)
     gain_settled_index: int
     decay_samples: int  # samples for the slowest closed-loop mode to fall to 1 %
-    steady_gain: float  # K0 at the end
+    steady_gain: float  # K0 of the steady filter (Riccati recursion at the median dt)
 
 
 def tukey_inliers(values: np.ndarray, *, k: float = 1.5) -> np.ndarray:
@@ -51,9 +53,17 @@ def tukey_inliers(values: np.ndarray, *, k: float = 1.5) -> np.ndarray:
     return (values >= q1 - k * spread) & (values <= q3 + k * spread)
 
 
-def noise_stats(angle: np.ndarray, *, start_index: int = 0) -> NoiseStats:
-    """Noise of ``angle[start_index:]`` in degrees (unwrapped, so a hold at ±180° is one level)."""
-    values = unwrap_deg(np.asarray(angle, dtype=float))[start_index:]
+def noise_stats(
+    angle: np.ndarray, *, start_index: int = 0, scored: np.ndarray | None = None
+) -> NoiseStats:
+    """Noise of ``angle[start_index:]``, or of the samples ``scored`` marks (a boolean mask, see
+    settled_mask), in degrees (unwrapped, so a hold at ±180° is one level)."""
+    values = unwrap_deg(np.asarray(angle, dtype=float))
+    if scored is not None:
+        start_index = int(np.argmax(scored)) if scored.any() else len(values)
+        values = values[scored]
+    else:
+        values = values[start_index:]
     if values.size < 4:
         raise DataError(
             f"Noise needs at least 4 samples after the start index, but only {values.size} remain."
@@ -86,17 +96,48 @@ def kalman_convergence(
         steps = np.full(n_samples, float(steps))
     zeros = np.zeros(steps.size)
     gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]
-    steady = float(gain[-1])
-    unsettled = np.nonzero(np.abs(gain - steady) > tolerance * steady)[0]
-    gain_settled = int(unsettled[-1] + 1) if unsettled.size else 0
-    decay = _decay_samples(float(np.median(steps[1:])) if steps.size > 1 else 0.01,
-                           config, tolerance)  # fmt: skip
+    step = float(np.median(steps[1:])) if steps.size > 1 else 0.01
+    # against the steady filter's gain (not the last sample's): the same start-up however long
+    # the recording is
+    steady = _steady_gain_fn()(
+        step, config.q_angle * step, config.q_bias * step, float(config.r_measure)
+    )[0]
+    unsettled = np.nonzero(np.abs(gain[1:] - steady) > tolerance * steady)[0]
+    gain_settled = int(unsettled[-1] + 2) if unsettled.size else 1
+    decay = _decay_samples(step, config, tolerance)
     return Convergence(
         index=min(gain_settled + decay, steps.size),
         gain_settled_index=gain_settled,
         decay_samples=decay,
         steady_gain=steady,
     )
+
+
+def settled_mask(
+    dt: np.ndarray, starts: Sequence[int], configs: Sequence[KalmanConfig | None]
+) -> np.ndarray:
+    """Samples past the Kalman filter's start-up, for a filter that starts over at each of
+    ``starts`` (the first sample of each board boot) with ``configs[k]`` from ``starts[k]``.
+
+    The start-up is kalman_convergence() at the stretch's typical (median) dt: it depends on
+    the filter and the recording only, and a lost frame later on (a longer dt that nudges the
+    gain) is not mistaken for a start-up. ``None`` is a filter without one (every sample).
+    """
+    n = len(dt)
+    mask = np.ones(n, dtype=bool)
+    bounds = [*starts, n]
+    for k, config in enumerate(configs):
+        lo, hi = bounds[k], bounds[k + 1]
+        if config is None or hi <= lo:
+            continue
+        step = float(np.median(dt[lo + 1 : hi])) if hi - lo > 1 else 0.01
+        mask[lo : lo + _convergence_index(step, config, hi - lo)] = False
+    return mask
+
+
+@lru_cache(maxsize=4096)
+def _convergence_index(step: float, config: KalmanConfig, n: int) -> int:
+    return kalman_convergence(step, config, n_samples=n).index
 
 
 def _steady_gain(step, qa, qb, r):

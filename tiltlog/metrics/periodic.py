@@ -70,6 +70,36 @@ def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
     )
 
 
+# An oscillation is one when it completes a cycle within the recording, moves by more than the
+# accelerometer angle's own noise (about ±0.6° peak at the MPU6050's 0.2° std), and the sinusoid
+# explains more of the angle than it leaves over.
+MIN_CYCLES = 1.0
+MIN_AMPLITUDE_DEG = 1.0
+MIN_AMPLITUDE_TO_RESIDUAL = 2.0
+
+
+def check_periodic_motion(fit: PeriodicFit, t: np.ndarray) -> None:
+    """Raises DataError unless ``fit`` (of the accelerometer angle) shows a periodic motion: a
+    rotation, or an oscillation with a full cycle whose amplitude stands out of the sensor's
+    noise and of the fit's residual."""
+    if fit.kind == "rotation":
+        return
+    duration = float(t[-1] - t[0]) if len(t) else 0.0
+    cycles = fit.frequency_hz * duration
+    amplitude = fit.amplitude_deg or 0.0
+    if (
+        cycles < MIN_CYCLES
+        or amplitude < MIN_AMPLITUDE_DEG
+        or amplitude < MIN_AMPLITUDE_TO_RESIDUAL * fit.rms_residual_deg
+    ):
+        raise DataError(
+            "The periodic metric needs a periodic motion (a wheel turning or rocking), but the "
+            f"accelerometer angle shows none (the best sinusoid: {cycles:.2g} cycles of "
+            f"{amplitude:.3g}° against a residual of {fit.rms_residual_deg:.3g}°); leave "
+            "periodic out with --metrics on this recording."
+        )
+
+
 def _spectral_peak(rel: np.ndarray, values: np.ndarray) -> float:
     step = float(np.median(np.diff(rel)))
     uniform = np.interp(np.arange(rel[0], rel[-1], step), rel, values)

@@ -16,7 +16,7 @@ from tiltlog.metrics.axis import check_gyro_axis
 from tiltlog.metrics.drift import drift_stats
 from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy
 from tiltlog.metrics.noise import noise_stats
-from tiltlog.metrics.periodic import periodic_fit
+from tiltlog.metrics.periodic import check_periodic_motion, periodic_fit
 from tiltlog.metrics.steps import step_responses
 from tiltlog.metrics.truth import against_truth
 
@@ -33,7 +33,9 @@ class MetricInputs:
     gyro_xyz: np.ndarray | None = None  # (n, 3) °/s: the axis check
     gyro_axis: str = "x"
     gyro_sign: int = 1
-    settled_index: int = 0  # noise counts from here (tiltlog.metrics.kalman_convergence)
+    # per estimate, the samples its noise counts (tiltlog.metrics.noise.settled_mask); an
+    # estimate without one counts every sample
+    noise_windows: Mapping[str, np.ndarray] = field(default_factory=dict)
     kalman_bias_dps: float | None = None
     holds: Sequence[Hold] = ()  # given holds; when empty they are detected from the gyro
     references: Sequence[float] = ()  # reference angles the holds are matched to
@@ -72,7 +74,10 @@ def resolve_holds(inputs: MetricInputs) -> tuple[Hold, ...]:
 
 
 def _noise(inputs):
-    return _per_estimate(lambda x: noise_stats(x, start_index=inputs.settled_index))(inputs)
+    return {
+        name: noise_stats(values, scored=inputs.noise_windows.get(name))
+        for name, values in inputs.estimates.items()
+    }
 
 
 def _drift(inputs):
@@ -89,10 +94,28 @@ def _accuracy(inputs):
 def _steps(inputs):
     holds = resolve_holds(inputs)
     reference = inputs.truth if inputs.truth is not None else inputs.estimates.get(inputs.acc_key)
+    if not step_responses(inputs.t, reference, holds):
+        raise DataError(
+            f"The steps metric needs a step: two consecutive holds at different angles, but "
+            f"{_holds_text(inputs.t, reference, holds)}; leave steps out with --metrics on a "
+            "recording without one."
+        )
     return _per_estimate(lambda x: step_responses(inputs.t, x, holds, reference=reference))(inputs)
 
 
+def _holds_text(t, angle, holds) -> str:
+    if not holds:
+        return "the board never holds still"
+    levels = sorted({round(h.mean_deg, 1) for h in hold_accuracy(t, angle, holds)})
+    where = ", ".join(f"{v:g}°" for v in levels)
+    return f"it holds {len(holds)} time{'s' * (len(holds) != 1)}, at {where}"
+
+
 def _periodic(inputs):
+    # the accelerometer angle shows whether anything periodic happened at all: on a static
+    # recording a sinusoid fitted to noise and drift means nothing (it once printed an
+    # amplitude of 27 million degrees)
+    check_periodic_motion(periodic_fit(inputs.t, _acc(inputs, "periodic")), inputs.t)
     return _per_estimate(lambda x: periodic_fit(inputs.t, x))(inputs)
 
 

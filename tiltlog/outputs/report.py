@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from tiltlog.experiments import Experiment
+from tiltlog.kalman import KalmanConfig
 from tiltlog.replay import TrialResult
 
 _SIGNAL_NAMES = {
@@ -48,6 +49,32 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join("  " + line for line in lines)
 
 
+def _labels(trials: Sequence[TrialResult]) -> list[str]:
+    """How each trial is named in tables: "trial N", or its file where trial numbers repeat
+    (several files that all say trial 1)."""
+    if len({r.trial for r in trials}) == len(trials):
+        return [f"trial {r.trial}" for r in trials]
+    names = [r.path.name for r in trials]
+    return names if len(set(names)) == len(names) else [str(r.path) for r in trials]
+
+
+def _marks(trials: Sequence[TrialResult], figure) -> dict[str, str]:
+    """In a sweep: the default configuration's row and the best one's (least ``figure``, the
+    table's main figure, averaged over trials), as notes after their names."""
+    first = trials[0]
+    if len(first.labels) < 2:
+        return {}
+    marks: dict[str, list[str]] = {}
+    for label, config in zip(first.labels, first.configs):
+        if config == KalmanConfig():
+            marks.setdefault(label, []).append("default")
+    values = {label: _mean([figure(r, label) for r in trials]) for label in first.labels}
+    scored = {label: v for label, v in values.items() if v is not None}
+    if scored:
+        marks.setdefault(min(scored, key=scored.get), []).append("best")
+    return {label: " (" + ", ".join(m) + ")" for label, m in marks.items()}
+
+
 def _estimates(results: Sequence[TrialResult]) -> list[str]:
     first = results[0]
     return [name for name in first.estimates if all(name in r.estimates for r in results)]
@@ -70,8 +97,9 @@ def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str
     trials = sorted(trials, key=lambda r: (r.trial, str(r.path)))
     n = len(trials)
     head = [f"{experiment.title}: {n} trial{'s' * (n != 1)}"]
-    for r in trials:
-        head.append(f"  trial {r.trial}: {r.path} — {r.n_samples} samples, {r.duration_s:.1f} s")
+    for label, r in zip(_labels(trials), trials):
+        where = "" if label in (r.path.name, str(r.path)) else f" {r.path}"
+        head.append(f"  {label}:{where} — {r.n_samples} samples, {r.duration_s:.1f} s")
     parts = ["\n".join(head)]
     metric_names = list(trials[0].metrics)
     for metric in metric_names:
@@ -79,29 +107,29 @@ def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str
         if formatter is not None:
             parts.append(formatter(experiment, trials))
     notes = []
-    for r in trials:
+    for label, r in zip(_labels(trials), trials):
         if r.board_match is not None:
-            notes.append(f"  trial {r.trial}: {r.board_match.sentence()}")
-        notes.extend(f"  trial {r.trial}: WARNING: {w}" for w in r.warnings)
+            notes.append(f"  {label}: {r.board_match.sentence()}")
+        notes.extend(f"  {label}: WARNING: {w}" for w in r.warnings)
     if notes:
         parts.append("Board\n" + "\n".join(notes))
     return "\n\n".join(parts)
 
 
 def _trial_columns(trials) -> list[str]:
-    return [f"trial {r.trial}" for r in trials] if len(trials) > 1 else []
+    return _labels(trials) if len(trials) > 1 else []
 
 
 def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
-    settled = max(r.settled_s for r in trials)
     study = experiment.study_noise_deg
-    header = ["signal", *_trial_columns(trials), "std (IQR)", "std", "peak-peak"]
+    header = ["signal", "from s", *_trial_columns(trials), "std (IQR)", "std", "peak-peak"]
     if study:
         header.append("study")
     rows = []
+    marks = _marks(trials, lambda r, label: r.metrics["noise"][label].std_iqr)
     for est in _estimates(trials):
         stats = [r.metrics["noise"][est] for r in trials]
-        row = [_name(est)]
+        row = [_name(est) + marks.get(est, ""), _f(max(r.noise_from_s[est] for r in trials), 1)]
         if len(trials) > 1:
             row += [_f(s.std_iqr) for s in stats]
         row += [
@@ -112,9 +140,10 @@ def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
         if study:
             row.append(_f(study.get(est)) if est in study else "")
         rows.append(row)
+    windows = " / ".join(dict.fromkeys(r.noise_window for r in trials))
     title = (
-        f"Noise: standard deviation (degrees) after the filter converged (from "
-        f"{settled:.1f} s), IQR outliers excluded; means over trials"
+        f"Noise: standard deviation (degrees) after the filter converged ({windows}; the "
+        "baselines after the board filter's), IQR outliers excluded; means over trials"
     )
     return title + "\n" + _table(header, rows)
 
@@ -122,11 +151,11 @@ def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
 def _drift(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["trial", "gyro slope °/min", "change °", "Kalman bias °/s", "bias as °/min"]
     rows = []
-    for r in trials:
+    for label, r in zip(_labels(trials), trials):
         d = r.metrics["drift"]
         rows.append(
             [
-                str(r.trial),
+                label.removeprefix("trial "),
                 _f(d.slope_deg_per_min),
                 _f(d.change_deg),
                 _f(d.kalman_bias_dps, 4),
@@ -182,11 +211,14 @@ def _steps(experiment: Experiment, trials: list[TrialResult]) -> str:
     ests = [e for e in _estimates(trials) if e != "gyro"]
     header = ["signal", "steps", "rise s", "settling s (±0.5°)", "overshoot °", "lag s"]
     rows = []
+    marks = _marks(
+        trials, lambda r, label: _mean([s.settling_time_s for s in r.metrics["steps"][label]])
+    )
     for est in ests:
         steps = [s for r in trials for s in r.metrics["steps"][est]]
         rows.append(
             [
-                _name(est),
+                _name(est) + marks.get(est, ""),
                 str(len(steps)),
                 _f(_mean([s.rise_time_s for s in steps])),
                 _f(_mean([s.settling_time_s for s in steps])),
@@ -223,11 +255,12 @@ def _periodic(experiment: Experiment, trials: list[TrialResult]) -> str:
 def _truth(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["signal", "RMSE °", "max error °", "mean error °", "lag s"]
     rows = []
+    marks = _marks(trials, lambda r, label: r.metrics["truth"][label].rmse_deg)
     for est in _estimates(trials):
         cmp = [r.metrics["truth"][est] for r in trials]
         rows.append(
             [
-                _name(est),
+                _name(est) + marks.get(est, ""),
                 _f(_mean([c.rmse_deg for c in cmp])),
                 _f(_mean([c.max_abs_error_deg for c in cmp])),
                 _f(_mean([c.mean_error_deg for c in cmp])),
@@ -239,8 +272,8 @@ def _truth(experiment: Experiment, trials: list[TrialResult]) -> str:
 
 def _axis(experiment: Experiment, trials: list[TrialResult]) -> str:
     lines = ["Gyro axis check"]
-    for r in trials:
-        lines.append(f"  trial {r.trial}: {r.metrics['axis'].message}")
+    for label, r in zip(_labels(trials), trials):
+        lines.append(f"  {label}: {r.metrics['axis'].message}")
     return "\n".join(lines)
 
 
@@ -287,6 +320,8 @@ def results_json(results: Sequence[TrialResult]) -> dict:
                 "samples": r.n_samples,
                 "duration_s": r.duration_s,
                 "settled_s": r.settled_s,
+                "noise_from_s": r.noise_from_s,
+                "noise_window": r.noise_window,
                 "kalman": [
                     {"label": label, **_plain(config), "final_bias_dps": r.bias[label]}
                     for label, config in zip(r.labels, r.configs)
