@@ -6,8 +6,10 @@
 #   name   the column name read.csv must report (unchanged by check.names)
 #   class  the class R must give it: numeric, integer, character or logical
 #   na     how many NA values it must hold (-1: do not check)
-# ROWS is the expected number of data rows. The first column must be time_s, strictly
-# increasing. Prints a short JSON summary; any failure stops with a message and exit status 1.
+# ROWS is the expected number of data rows. A table of samples (it has a time_s column) must
+# have time_s first, strictly increasing; a table without one (replay's .configs.csv) is checked
+# for names, classes and NA only. Prints a short JSON summary (time_s: first and last, or null);
+# any failure stops with a message and exit status 1.
 
 args <- commandArgs(trailingOnly = TRUE)
 if (length(args) != 3) {
@@ -43,18 +45,24 @@ if (any(bad_na)) {
                                            as.integer(na_counts[bad_na]), spec$na[bad_na]),
                                    collapse = "; "))
 }
-if (names(data)[[1]] != "time_s") {
+has_time <- "time_s" %in% names(data)
+if (has_time && names(data)[[1]] != "time_s") {
   fail("the first column is ", names(data)[[1]], ", not time_s")
 }
-if (nrow(data) > 1 && !all(diff(data$time_s) > 0)) {
+if (has_time && nrow(data) > 1 && !all(diff(data$time_s) > 0)) {
   fail("time_s is not strictly increasing")
 }
 
 json_str <- function(x) paste0('"', x, '"')
+time_range <- if (has_time && nrow(data) > 0) {
+  sprintf("[%s, %s]", format(data$time_s[[1]], digits = 15),
+          format(data$time_s[[nrow(data)]], digits = 15))
+} else {
+  "null"
+}
 cat(sprintf(
-  '{"rows": %d, "columns": %d, "time_s": [%s, %s], "classes": {%s}, "na": {%s}}\n',
-  nrow(data), ncol(data),
-  format(data$time_s[[1]], digits = 15), format(data$time_s[[nrow(data)]], digits = 15),
+  '{"rows": %d, "columns": %d, "time_s": %s, "classes": {%s}, "na": {%s}}\n',
+  nrow(data), ncol(data), time_range,
   paste(json_str(names(data)), json_str(classes), sep = ": ", collapse = ", "),
   paste(json_str(names(data)), as.integer(na_counts), sep = ": ", collapse = ", ")
 ))

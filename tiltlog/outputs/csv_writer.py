@@ -5,7 +5,9 @@ between fields and `\\n` after each row, UTF-8, no index column, `NA` for a miss
 `Inf`/`-Inf` for infinities, text fields in double quotes. Numbers are plain fixed-point
 decimals (`.` decimal mark, no thousands separators, no exponent below 1e14), each float
 column with a fixed number of decimals, trailing zeros dropped but one kept, so that R always
-reads a float column as `numeric` and an integer column as `integer`.
+reads a float column as `numeric` and an integer column as `integer`; a column given
+``decimals=None`` (EXACT) instead gets each value's shortest decimal that reads back as the same
+float (for small tables of parameters). Booleans are `TRUE`/`FALSE`, which R reads as `logical`.
 
 Why not `DataFrame.to_csv(float_format="%.9g")`: pandas formats every float with a Python-level
 `%` (about 30 000 rows/s for the export's 26 columns, two minutes for an hour at 1 kHz). Here
@@ -25,6 +27,8 @@ from tiltlog.errors import OutputError
 from tiltlog.files import atomic_output, check_output_path
 
 DEFAULT_DECIMALS = 9
+# decimals[name] = EXACT: every value as its shortest round-trip decimal (one at a time: slow)
+EXACT = None
 # A float64 holds 15 significant decimal digits exactly; a column never prints more than that.
 MAX_SIGNIFICANT = 15
 CHUNK_ROWS = 65_536
@@ -38,14 +42,15 @@ def write_series_csv(
     path: Path | str,
     columns: Mapping[str, np.ndarray],
     *,
-    decimals: Mapping[str, int] | None = None,
+    decimals: Mapping[str, int | None] | None = None,
     force: bool = False,
     inputs: Sequence[Path | str] = (),
 ) -> int:
     """Writes equally long columns (name → array) as one CSV table; returns the row count.
 
-    Integer arrays are written as integers; float arrays with ``decimals[name]`` decimals
-    (default DEFAULT_DECIMALS), NaN as NA; object arrays as quoted text, None/NaN as NA.
+    Integer arrays are written as integers, booleans as TRUE/FALSE; float arrays with
+    ``decimals[name]`` decimals (default DEFAULT_DECIMALS; EXACT: each value's shortest
+    round-trip decimal), NaN as NA; object arrays as quoted text, None/NaN as NA.
     The file appears complete or not at all: it is written beside the target and renamed.
     ``inputs`` are the files the columns came from: the output may not be one of them.
     """
@@ -87,14 +92,18 @@ class _ColumnFormat:
     """How one column is written, fixed for the whole file so every chunk looks the same."""
 
     def __init__(self, kind: str, decimals: int = 0) -> None:
-        self.kind = kind  # "int", "float" or "text"
+        self.kind = kind  # "int", "logical", "float", "exact", "huge" or "text"
         self.decimals = decimals
 
     @classmethod
-    def for_array(cls, array: np.ndarray, decimals: int) -> _ColumnFormat:
-        if array.dtype.kind in "iub":
+    def for_array(cls, array: np.ndarray, decimals: int | None) -> _ColumnFormat:
+        if array.dtype.kind == "b":
+            return cls("logical")
+        if array.dtype.kind in "iu":
             return cls("int")
         if array.dtype.kind == "f":
+            if decimals is EXACT:
+                return cls("exact")
             finite = array[np.isfinite(array)]
             biggest = float(np.max(np.abs(finite))) if len(finite) else 0.0
             int_digits = len(str(int(biggest)))
@@ -107,6 +116,10 @@ class _ColumnFormat:
     def matrix(self, values: np.ndarray) -> np.ndarray:
         if self.kind == "int":
             return _integer_matrix(values.astype(np.int64))
+        if self.kind == "logical":
+            return _text_matrix([b"TRUE" if v else b"FALSE" for v in values.tolist()])
+        if self.kind == "exact":
+            return _text_matrix([_exact(float(v)) for v in values])
         if self.kind == "float":
             return _float_matrix(values.astype(np.float64), self.decimals)
         if self.kind == "huge":
@@ -202,6 +215,15 @@ def _huge(value: float) -> str:
     if np.isinf(value):
         return "Inf" if value > 0 else "-Inf"
     return repr(value)  # e.g. 1.2e+16: R reads the exponent; only here is one written
+
+
+def _exact(value: float) -> str:
+    """The shortest plain decimal that reads back as exactly this float (never an exponent)."""
+    if np.isnan(value):
+        return "NA"
+    if np.isinf(value):
+        return "Inf" if value > 0 else "-Inf"
+    return np.format_float_positional(value, unique=True, trim="0")  # "30.0", "0.00001"
 
 
 def _quote(value) -> bytes:

@@ -15,10 +15,17 @@ from tiltlog.errors import ConfigError, OutputError
 from tiltlog.files import check_output_path
 from tiltlog.outputs.csv_writer import write_series_csv
 from tiltlog.outputs.progress import progress
-from tiltlog.outputs.replay_mcap import series_columns, write_replay_mcap
+from tiltlog.outputs.replay_mcap import (
+    CONFIG_DECIMALS,
+    config_table,
+    configs_path,
+    series_columns,
+    series_decimals,
+    write_replay_mcap,
+)
 from tiltlog.outputs.report import format_results, results_json
 from tiltlog.recording.reader import open_recording
-from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
+from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording, unwraps
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,10 +72,16 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
         raise ConfigError("Give at least one recording to replay.")
     mcaps = _targets(request.mcap_out, request.files, ".mcap", request.force)
     csvs = _targets(request.csv_out, request.files, ".csv", request.force)
+    # beside each CSV, which configuration each replay_* column is (checked before any work)
+    configs = [
+        None if c is None else check_output_path(configs_path(c), force=request.force,
+                                                 inputs=request.files)
+        for c in csvs
+    ]  # fmt: skip
     results, written = [], []
     show = sys.stderr.isatty() if show_progress is None else show_progress
     with progress("replaying", total=len(request.files), enabled=show) as step:
-        for path, mcap_out, csv_out in zip(request.files, mcaps, csvs):
+        for path, mcap_out, csv_out, configs_out in zip(request.files, mcaps, csvs, configs):
             recording = open_recording(path)
             inputs = prepare(recording)
             result = replay_recording(inputs, request.options)
@@ -77,12 +90,21 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
                 write_replay_mcap(recording, result, mcap_out, force=request.force)
                 written.append(mcap_out)
             if csv_out is not None:
+                unwrapped = unwraps(inputs, request.options)
                 write_series_csv(
                     csv_out,
-                    series_columns(result, inputs.truth),
+                    series_columns(result, inputs, unwrapped=unwrapped),
+                    decimals=series_decimals(),
                     force=request.force,
                     inputs=request.files,
                 )
-                written.append(csv_out)
+                write_series_csv(
+                    configs_out,
+                    config_table(result, request.options, unwrapped=unwrapped),
+                    decimals=CONFIG_DECIMALS,
+                    force=request.force,
+                    inputs=request.files,
+                )
+                written += [csv_out, configs_out]
             step()
     return ReplayRun(tuple(results), tuple(written))
