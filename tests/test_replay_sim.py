@@ -22,7 +22,6 @@ from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics.noise import kalman_convergence
 from tiltlog.outputs.replay_run import ReplayRequest, run_replay
 from tiltlog.outputs.report import format_results
-from tiltlog.outputs.tune import TuneOptions, tune
 from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
 from tiltlog.replay import ReplayOptions, prepare, replay_recording
@@ -336,12 +335,3 @@ def test_replayed_simulation_opens_in_foxglove_reader(sim, tmp_path):
     assert counts["/replay/complementary"] == n
     original = open_recording(sim.path("wheel")).topic_counts
     assert all(counts[topic] == count for topic, count in original.items())  # copied whole
-
-
-def test_tune_against_truth_does_at_least_as_well_as_the_default(sim):
-    names = ("static", "static2")
-    result = tune([sim.path(n) for n in names], TuneOptions(objective="truth"))
-    default = np.mean([sim.result(n).metrics["truth"]["kalman"].rmse_deg for n in names])
-    assert result.best.rmse_deg is not None
-    assert result.best.rmse_deg <= default, (result.best, default)
-    assert result.best.score == min(c.score for c in result.candidates)

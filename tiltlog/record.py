@@ -1,7 +1,8 @@
 """`tiltlog record`: a board's stream into a recording, losing nothing that reached the host.
 
 The session: open the port, ask the board who it is (CMD_GET_INFO → HELLO), optionally set
-the rate, start streaming, then read → decode → write until the duration (device time),
+the rate and the on-board filter (each confirmed by the new HELLO that follows), start
+streaming, then read → decode → write until the duration (device time),
 Ctrl-C, SIGTERM or a pulled cable; always stop the board and finish the file. Every second the
 chunk is closed and fsync'd and a /link message written. The display and the keyboard are
 optional collaborators (tiltlog.recording.live), so the same loop runs under tests without a
@@ -12,7 +13,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import signal
+import struct
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,7 +32,8 @@ from tiltlog.recording.session import Session, default_output_path, utc_now_iso
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.commands import CommandEncoder
 from tiltlog.wire.decoder import StreamDecoder
-from tiltlog.wire.records import Ack, Error, Reset, TextLine
+from tiltlog.wire.device_info import DeviceInfo
+from tiltlog.wire.records import Ack, Error, Hello, Reset, TextLine
 
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
@@ -42,12 +46,69 @@ class RecordOptions:
     output: Path | None = None
     duration_s: float | None = None
     rate_hz: int | None = None
-    experiment: Experiment = Experiment.FREE
+    # None: the experiment a sim:// port's scenario reproduces (free when none), else free
+    experiment: Experiment | None = None
     trial: int = 1
     note: str = ""
-    ref_angles: tuple[float, ...] = ()
+    ref_angles: tuple[float, ...] = ()  # empty: a sim:// scenario's own, else none
     force: bool = False
     live: bool = False
+    # The on-board Kalman filter's parameters, sent with CMD_SET_FILTER before streaming; one
+    # not given keeps the board's current value. None of them: the board's filter untouched.
+    q_angle: float | None = None
+    q_bias: float | None = None
+    r_measure: float | None = None
+
+    def filter_values(self) -> dict[str, float]:
+        """The filter parameters asked for, by DeviceInfo field name."""
+        given = {"q_angle": self.q_angle, "q_bias": self.q_bias, "r_measure": self.r_measure}
+        return {name: value for name, value in given.items() if value is not None}
+
+
+# The command-line option of each filter parameter, for messages.
+FILTER_OPTIONS = {"q_angle": "--q", "q_bias": "--q-bias", "r_measure": "--r"}
+
+
+def parse_filter_value(option: str, text: str | None) -> float | None:
+    """One filter parameter from the command line: a single positive number the board's 32-bit
+    floats can hold. A list or a range is refused: the board runs one filter."""
+    if text is None:
+        return None
+    text = text.strip()
+    if "," in text or ":" in text:
+        raise ConfigError(
+            f"{option} takes one value when recording, not {text!r}: the board runs one "
+            "filter (compare several with tiltlog replay or tiltlog tune on the recording)."
+        )
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(
+            f"{option} must be a number, e.g. {option} 0.001, not {text!r}."
+        ) from None
+    check_filter_value(option, value)
+    return value
+
+
+def check_filter_value(option: str, value: float) -> None:
+    """A ConfigError unless value is positive, finite and survives the board's float32."""
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(
+            f"{option} must be a positive finite number (a noise variance), not {value:g}."
+        )
+    try:
+        as_f32 = _f32(value)
+    except OverflowError:
+        as_f32 = math.inf
+    if not 0 < as_f32 < math.inf:
+        raise ConfigError(
+            f"{option} {value:g} does not fit the board's 32-bit floats (about 1e-45 to 3e38)."
+        )
+
+
+def _f32(value: float) -> float:
+    """value as the board holds it (IEEE binary32, the SET_FILTER and HELLO fields)."""
+    return struct.unpack("<f", struct.pack("<f", value))[0]
 
 
 @dataclass
@@ -134,6 +195,8 @@ class _Link:
         self.text_seen: list[str] = []
         self.replies: dict[int, object] = {}
         self.resets_to_handle = 0  # board resets seen: it idles again until told to stream
+        self.hellos = 0  # HELLO frames seen: one after a SET_FILTER confirms it
+        self.filter: dict[str, float] | None = None  # what SET_FILTER set, kept for resets
 
     def send(self, encoded: tuple[int, bytes]) -> int:
         seq, frame = encoded
@@ -161,6 +224,8 @@ class _Link:
                 self.replies[record.cmd_seq] = record
             elif isinstance(record, Reset):
                 self.resets_to_handle += 1
+            elif isinstance(record, Hello):
+                self.hellos += 1
             elif isinstance(record, TextLine) and len(self.text_seen) < 20:
                 self.text_seen.append(record.text)
         self.writer.handle(batch, now)
@@ -223,15 +288,8 @@ def _as_disconnect(err: Exception) -> Disconnected:
 
 def record_session(options: RecordOptions, *, display=None, keys=None) -> RecordResult:
     """Records until a stop condition; returns what was recorded. Raises TiltlogError."""
-    session = Session(
-        experiment=options.experiment,
-        trial=options.trial,
-        note=options.note,
-        ref_angles=options.ref_angles,
-        started_utc=utc_now_iso(),
-        port=options.port,
-        scenario=options.port if options.port.startswith("sim://") else "",
-    )
+    if options.experiment is not None:
+        Experiment.parse(options.experiment)  # an unknown name is refused before the port
     if options.duration_s is not None and options.duration_s <= 0:
         raise ConfigError(f"--duration must be positive, not {options.duration_s:g}.")
     if options.rate_hz is not None and not bp.MIN_RATE_HZ <= options.rate_hz <= bp.MAX_RATE_HZ:
@@ -239,27 +297,56 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
             f"--rate must be between {bp.MIN_RATE_HZ} and {bp.MAX_RATE_HZ} Hz, "
             f"not {options.rate_hz}."
         )
-    path = options.output or default_output_path(session, datetime.now())
-    check_output_path(path, force=options.force)
+    for name, value in options.filter_values().items():
+        check_filter_value(FILTER_OPTIONS[name], value)
+    if options.output is not None:
+        check_output_path(options.output, force=options.force)  # before touching the port
     port = open_port(options.port)
-    scenario_end = getattr(port, "scenario_duration_s", None)
-    if options.duration_s is None and scenario_end is not None:
-        # The simulated device plays a scenario of known length (at full speed, by default):
-        # without --duration, the recording is that scenario.
-        options = dataclasses.replace(options, duration_s=float(scenario_end))
-    if display is None and options.live:
-        from tiltlog.recording.live import LiveDisplay
-
-        display = LiveDisplay()
-    if keys is None and options.live:
-        from tiltlog.recording.live import KeyReader
-
-        keys = KeyReader()
     try:
+        scenario = getattr(port, "scenario", None)  # what a simulated board plays
+        session = _session(options, scenario)
+        path = options.output or default_output_path(session, datetime.now())
+        check_output_path(path, force=options.force)
+        scenario_end = getattr(port, "scenario_duration_s", None)
+        if options.duration_s is None and scenario_end is not None:
+            # The simulated device plays a scenario of known length (at full speed, by
+            # default): without --duration, the recording is that scenario.
+            options = dataclasses.replace(options, duration_s=float(scenario_end))
+        if display is None and options.live:
+            from tiltlog.recording.live import LiveDisplay
+
+            display = LiveDisplay()
+        if keys is None and options.live:
+            from tiltlog.recording.live import KeyReader
+
+            keys = KeyReader()
         return _record(port, path, session, options, display, keys)
     finally:
         with contextlib.suppress(Exception):
             port.close()
+
+
+def _session(options: RecordOptions, scenario) -> Session:
+    """The session of this recording. What a simulated board plays says what is recorded:
+    without --experiment, its scenario names the experiment (the study's experiment it
+    reproduces; free for one that reproduces none), and without --ref-angles its reference
+    angles are the session's. Given options always win."""
+    experiment = options.experiment
+    ref_angles = options.ref_angles
+    if scenario is not None:
+        if experiment is None:
+            experiment = Experiment.numbered(scenario.experiment)
+        if not ref_angles:
+            ref_angles = tuple(scenario.reference_angles_deg)
+    return Session(
+        experiment=Experiment.FREE if experiment is None else experiment,
+        trial=options.trial,
+        note=options.note,
+        ref_angles=ref_angles,
+        started_utc=utc_now_iso(),
+        port=options.port,
+        scenario=options.port if options.port.startswith("sim://") else "",
+    )
 
 
 def _record(port, path, session, options, display, keys) -> RecordResult:
@@ -320,9 +407,61 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
 
 
 def _start_streaming(link: _Link, options: RecordOptions) -> None:
+    """Sets what was asked and starts the stream: at the start and after every board reset (a
+    reset board boots with its default rate and filter)."""
     if options.rate_hz is not None:
         link.command(link.commands.set_rate(options.rate_hz), f"set {options.rate_hz} Hz")
+    if options.filter_values():
+        _set_filter(link, options)
     link.command(link.commands.start(), "start streaming")
+
+
+def _set_filter(link: _Link, options: RecordOptions) -> None:
+    """CMD_SET_FILTER, confirmed: the board ACKs it and then sends a HELLO that must carry the
+    new parameters. Only then are they what the board runs, and what the recording's
+    tiltlog.device metadata (from that HELLO) says it runs."""
+    if link.filter is None:
+        # A parameter not given keeps the board's value at the start of the session (hello()
+        # has run, so the device is known); after a reset the same values are sent again.
+        current = link.writer.device
+        wanted = {name: float(getattr(current, name)) for name in FILTER_OPTIONS}
+        wanted.update({name: _f32(v) for name, v in options.filter_values().items()})
+        link.filter = wanted
+    wanted = link.filter
+    what = f"set its filter to {_filter_text(wanted)}"
+    hellos = link.hellos
+    link.command(
+        link.commands.set_filter(wanted["q_angle"], wanted["q_bias"], wanted["r_measure"]), what
+    )
+    deadline = time.monotonic() + REPLY_TIMEOUT_S
+    reported = None
+    while True:
+        if link.hellos > hellos and link.writer.device is not None:
+            reported = _filter_of(link.writer.device)
+            if reported == wanted:
+                return
+        if time.monotonic() >= deadline:
+            break
+        link.pump()
+    port = link.port.name
+    if reported is None:
+        raise BoardError(
+            f"The board acknowledged the filter {_filter_text(wanted)} but sent no HELLO "
+            f"confirming it within {REPLY_TIMEOUT_S:g} s, so the recording could not say what "
+            f"it runs; update its firmware (tiltlog firmware install --port {port})."
+        )
+    raise BoardError(
+        f"The board was asked for the filter {_filter_text(wanted)} but reports "
+        f"{_filter_text(reported)}; update its firmware (tiltlog firmware install --port {port})."
+    )
+
+
+def _filter_of(device: DeviceInfo) -> dict[str, float]:
+    return {name: float(getattr(device, name)) for name in FILTER_OPTIONS}
+
+
+def _filter_text(values: dict[str, float]) -> str:
+    return ", ".join(f"{FILTER_OPTIONS[name][2:]} {values[name]:g}" for name in FILTER_OPTIONS)
 
 
 def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, keys) -> None:

@@ -101,6 +101,17 @@ BAD_INPUT = {
     "bad range": (lambda t, r: ["replay", str(r), "--q", "1e-4:1e-2:x"], "not a number"),
     "unknown filter": (lambda t, r: ["replay", str(r), "--filter", "ekf"], "Unknown filter"),
     "unknown metric": (lambda t, r: ["replay", str(r), "--metrics", "speed"], "Unknown metric"),
+    # a static recording (the fixture): nothing to measure a step or a period on, where an
+    # empty table and a 27-million-degree amplitude were printed
+    "steps on a static file": (
+        lambda t, r: ["replay", str(r), "--metrics", "steps"],
+        "needs a step",
+    ),
+    "periodic on a static file": (
+        lambda t, r: ["replay", str(r), "--metrics", "periodic"],
+        "needs a periodic motion",
+    ),
+    "--from past the end": (lambda t, r: ["replay", str(r), "--from", "99"], "--from 99 s"),
     "replay onto its input": (
         lambda t, r: ["replay", str(r), "-o", str(r), "--force"],
         "is also an input",

@@ -74,8 +74,12 @@ def record(
         int | None, typer.Option(help="Ask the board for this sample rate, Hz.")
     ] = None,
     experiment: Annotated[
-        Experiment, typer.Option(help="The study's experiment this recording is a trial of.")
-    ] = Experiment.FREE,
+        Experiment | None,
+        typer.Option(
+            help="The study's experiment this recording is a trial of (default: for a sim:// "
+            "port, the one its scenario reproduces; else free)."
+        ),
+    ] = None,
     trial: Annotated[int, typer.Option(help="Trial number, stored in the session metadata.")] = 1,
     note: Annotated[str, typer.Option(help="Free text stored with the session.")] = "",
     ref_angles: Annotated[
@@ -86,9 +90,23 @@ def record(
         bool | None,
         typer.Option("--live/--no-live", help="Live status display (default: on a terminal)."),
     ] = None,
+    q: Annotated[
+        str | None,
+        typer.Option(
+            "--q",
+            help="Set the board's Kalman Q_angle before streaming: one value (tiltlog tune "
+            "prints the line to use); a parameter not given keeps the board's.",
+        ),
+    ] = None,
+    q_bias: Annotated[
+        str | None, typer.Option("--q-bias", help="Set the board's Q_bias (one value).")
+    ] = None,
+    r: Annotated[
+        str | None, typer.Option("--r", help="Set the board's R_measure (one value).")
+    ] = None,
 ) -> None:
     """Record a board's samples losslessly into an MCAP file."""
-    from tiltlog.record import RecordOptions, record_session
+    from tiltlog.record import RecordOptions, parse_filter_value, record_session
     from tiltlog.recording.session import parse_ref_angles
 
     options = RecordOptions(
@@ -102,6 +120,9 @@ def record(
         ref_angles=parse_ref_angles(ref_angles),
         force=force,
         live=sys.stderr.isatty() if live is None else live,
+        q_angle=parse_filter_value("--q", q),
+        q_bias=parse_filter_value("--q-bias", q_bias),
+        r_measure=parse_filter_value("--r", r),
     )
     result = record_session(options)
     typer.echo(result.summary())
@@ -187,6 +208,15 @@ def replay(
             "noise,drift,accuracy,steps,periodic,truth,axis."
         ),
     ] = None,
+    from_s: Annotated[
+        float | None,
+        typer.Option(
+            "--from",
+            metavar="S",
+            help="Score the noise from this device second for every estimate (default: each "
+            "after its own filter's start-up).",
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
     output: Annotated[
         Path | None,
@@ -211,6 +241,7 @@ def replay(
         alpha=alpha,
         precision="float32" if float32 else "float64",
         metrics=split_names(metrics) if metrics else None,
+        score_from_s=from_s,
     )
     run = run_replay(
         ReplayRequest(
@@ -238,20 +269,36 @@ def tune(
         ),
     ] = "noise",
     max_settling: Annotated[
-        float, typer.Option(help="For --objective noise: the slowest response allowed, s.")
+        float,
+        typer.Option(
+            help="For --objective noise: the slowest settling allowed for every step, s "
+            "(without step recordings: the filter's start-up)."
+        ),
     ] = 1.0,
     q: QOpt = None,
     q_bias: QBiasOpt = None,
     r: ROpt = None,
+    refine: Annotated[
+        bool,
+        typer.Option(
+            "--refine/--no-refine",
+            help="Refine the grid's best candidates off the grid (scipy's Nelder-Mead).",
+        ),
+    ] = True,
     top: Annotated[int, typer.Option(help="How many of the best to list.")] = 10,
 ) -> None:
     """Search the Kalman configuration space; print the best and the trade-off."""
-    from tiltlog.outputs.tune import TuneOptions, format_tune
+    from tiltlog.errors import TuneError
+    from tiltlog.outputs.tune import TuneOptions, format_tune, no_winner_sentence
     from tiltlog.outputs.tune import tune as run_tune
 
-    options = TuneOptions(objective=objective, max_settling_s=max_settling, q=q, q_bias=q_bias, r=r)
+    options = TuneOptions(
+        objective=objective, max_settling_s=max_settling, q=q, q_bias=q_bias, r=r, refine=refine
+    )
     result = run_tune(list(files), options, show_progress=sys.stderr.isatty())
     typer.echo(format_tune(result, top=top))
+    if result.best is None:
+        raise TuneError(no_winner_sentence(result))
 
 
 @app.command()

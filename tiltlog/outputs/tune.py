@@ -1,22 +1,47 @@
 """`tiltlog tune`: search the Kalman configuration space for the best trade-off.
 
-Every candidate runs in one vectorised pass per recording (tiltlog.kalman's sweep); each is
-scored per recording and the scores averaged over the recordings (the trials). Objectives:
+A grid of candidates runs in one vectorised pass per recording (tiltlog.kalman's sweep); the best
+of them are then refined with scipy.optimize (Nelder-Mead), so an optimum between grid points is
+found too. Objectives:
 
-    truth      least RMSE against the simulator's ground truth
+    truth      least RMSE against the simulator's ground truth, averaged over the recordings
     reference  least mean |error| of the holds against their reference angles
-    noise      least noise (std after convergence, IQR outliers excluded) whose response time
-               stays under --max-settling: the mean settling time of the steps when the
-               recordings have steps, else the filter's start-up convergence time
+    noise      least noise whose settling stays within --max-settling
+
+For the noise objective each recording gives what it can measure:
+
+- a static recording (no steps between holds) gives the noise: the std after the filter's
+  start-up in each boot (tiltlog.metrics.noise.settled_mask, replay's window; IQR outliers
+  excluded), and, when there is no step recording, the response time: that start-up (the
+  convergence time);
+- a recording with steps between holds (markers, the simulator's truth, or still stretches
+  found in the data, as the metrics find them) gives the settling: the slowest of its steps'
+  settling times into ±0.5° (tiltlog.metrics.steps), and, when there is no static recording,
+  the noise: each hold's std (tiltlog.metrics.holds) from the moment it is settled (the step
+  into it has settled, the filter's start-up is over; the first hold is left out when the
+  start-up takes more than half of it), never the motion between holds.
+
+Noise is averaged over the recordings that give it; settling is the maximum over those that
+give it, so --max-settling bounds every step. A configuration that cannot be judged cannot win:
+one still starting up at half of a recording, a step that never settles, or a hold settled for
+less than half its length (judged on less, it would win by ignoring the accelerometer).
+
+The Kalman filter depends only on the ratios Q_angle/R_measure and Q_bias/R_measure (scaling
+all three by one factor changes no gain: the covariance starts at zero and scales with them),
+so the refinement searches those two ratios in log10, R_measure kept at its seed's value.
 
 The trade-off printed beside the best configuration is the Pareto front of noise against
-response time: no configuration on it is both quieter and faster than another.
+response time over every configuration evaluated: no configuration on it is both quieter and
+faster than another.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +49,33 @@ import numpy as np
 from tiltlog.errors import ConfigError, DataError, TuneError
 from tiltlog.estimation.sweep import config_label, kalman_grid
 from tiltlog.kalman import KalmanConfig
-from tiltlog.metrics.holds import hold_accuracy
-from tiltlog.metrics.noise import kalman_convergence, noise_stats
-from tiltlog.metrics.steps import step_responses
+from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy
+from tiltlog.metrics.noise import noise_stats, settled_mask
+from tiltlog.metrics.steps import SETTLING_BAND_DEG, step_response
 from tiltlog.metrics.truth import against_truth
 from tiltlog.outputs.progress import progress
 from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayInputs, prepare, run_kalman, unwraps
 
 OBJECTIVES = ("truth", "reference", "noise")
-# A configuration must have settled by this share of a recording: judged on less than the
-# rest, it would win by ignoring the accelerometer for as long as the recording lasts.
+# A configuration must have settled by this share of a recording (and of a hold it is scored
+# on): judged on less than the rest, it would win by ignoring the accelerometer.
 MAX_SETTLING_SHARE = 0.5
 DEFAULT_GRID = {"q": "1e-5:1e-1:9log", "q_bias": "1e-5:1e-1:5log", "r": "1e-3:1:7log"}
+REFINE_SEEDS = 3  # distinct best candidates of the grid that Nelder-Mead starts from
+REFINE_EVALUATIONS = 60  # per seed
+REFINE_MARGIN_DECADES = 1.0  # how far beyond the grid's ratios the refinement may go
+SIGNIFICANT = 4  # digits of a refined parameter: what is scored is exactly what is printed
+
+# Why a configuration cannot win (Candidate.excluded).
+STARTING_UP = "still starting up at half a recording"
+NEVER_SETTLES = "a step that never settles"
+HOLD_UNSETTLED = "settled for less than half a hold"
+NO_SCORE = "no score (nothing the objective measures could be measured)"
+
+
+def too_slow(max_settling_s: float) -> str:
+    return f"slower than --max-settling {max_settling_s:g} s"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -46,6 +85,7 @@ class TuneOptions:
     q: str | None = None
     q_bias: str | None = None
     r: str | None = None
+    refine: bool = True
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -66,174 +106,562 @@ class TuneOptions:
 @dataclass(frozen=True)
 class Candidate:
     config: KalmanConfig
-    noise_deg: float  # mean over trials
-    response_s: float  # settling time of steps, or convergence time
-    rmse_deg: float | None  # against truth, when every trial has it
-    reference_error_deg: float | None  # mean |hold error|, when holds with references exist
-    score: float  # the objective's value (smaller is better); inf if it breaks the constraint
+    noise_deg: float  # mean over the recordings that give the noise; inf: cannot be judged
+    response_s: float  # the slowest step's settling (or start-up convergence); inf: never
+    rmse_deg: float | None  # against truth (truth objective)
+    reference_error_deg: float | None  # mean |hold error| (reference objective)
+    score: float  # the objective's value (smaller is better); inf when excluded
+    excluded: str | None = None  # why it cannot win; None if it can
+    refined: bool = False  # found by the optimiser, not on the grid
 
 
 @dataclass(frozen=True)
 class TuneResult:
     objective: str
-    candidates: tuple[Candidate, ...]  # sorted, best first
+    candidates: tuple[Candidate, ...]  # every configuration evaluated, best first
     response_kind: str  # "step settling" or "convergence"
     trials: int
+    sources: tuple[str, ...] = ()  # which recordings gave what, one sentence each
+    grid_size: int = 0
+    max_settling_s: float | None = None  # the noise objective's bound
 
     @property
-    def best(self) -> Candidate:
-        return self.candidates[0]
+    def ranked(self) -> tuple[Candidate, ...]:
+        """The candidates that can win, best first."""
+        return tuple(c for c in self.candidates if c.excluded is None)
+
+    @property
+    def best(self) -> Candidate | None:
+        ranked = self.ranked
+        return ranked[0] if ranked else None
+
+    def exclusions(self) -> Counter:
+        return Counter(c.excluded for c in self.candidates if c.excluded is not None)
 
     def pareto(self) -> list[Candidate]:
+        """Noise against response time over every judged configuration (within
+        --max-settling or not: the front shows the best that exists)."""
+        judged = [
+            c
+            for c in self.candidates
+            if math.isfinite(c.noise_deg)
+            and math.isfinite(c.response_s)
+            and (c.excluded is None or c.excluded.startswith("slower than"))
+        ]
         front, best_noise = [], math.inf
-        for c in sorted(self.candidates, key=lambda c: (c.response_s, c.noise_deg)):
+        for c in sorted(judged, key=lambda c: (c.response_s, c.noise_deg)):
             if c.noise_deg < best_noise:
                 front.append(c)
                 best_noise = c.noise_deg
         return front
 
 
-def _score_trial(inputs: ReplayInputs, configs: tuple[KalmanConfig, ...]) -> dict[str, np.ndarray]:
-    result = run_kalman(inputs, configs, unwrap=unwraps(inputs))
-    n = len(configs)
-    noise, response = np.empty(n), np.empty(n)
-    rmse = np.full(n, np.nan)
-    ref = np.full(n, np.nan)
-    step_holds = [h for h in inputs.holds if h.reference_deg is not None]
-    has_steps = len(step_holds) >= 2 and inputs.session.experiment.steps_between_holds
-    for i, config in enumerate(configs):
-        angle = np.asarray(result.angle[i], dtype=np.float64)
-        settled = kalman_convergence(inputs.dt, config, n_samples=len(angle))
-        if settled.index > MAX_SETTLING_SHARE * len(angle):
-            # This filter is still starting up at the end of the recording: it cannot win.
-            noise[i] = response[i] = np.inf
-        else:
-            noise[i] = noise_stats(angle, start_index=settled.index).std_iqr
-            if has_steps:
-                steps = _steps(inputs, angle, step_holds)
-                response[i] = np.mean(steps) if steps else np.inf
-            else:
-                response[i] = inputs.t[settled.index]
-        if inputs.truth is not None:
-            rmse[i] = against_truth(inputs.t, angle, inputs.truth).rmse_deg
-        if step_holds:
-            errors = [
-                abs(h.error_deg)
-                for h in hold_accuracy(inputs.t, angle, step_holds)
-                if h.error_deg is not None
-            ]
-            ref[i] = np.mean(errors) if errors else np.nan
-    return {
-        "noise": noise,
-        "response": response,
-        "rmse": rmse,
-        "reference": ref,
-        "has_steps": np.array([has_steps]),
-    }
+# ---- one recording ----------------------------------------------------------------------------
 
 
-def _steps(inputs: ReplayInputs, angle: np.ndarray, holds) -> list[float]:
+@dataclass
+class _Scores:
+    """One recording's figures for each of a list of configurations."""
+
+    noise: np.ndarray
+    response: np.ndarray
+    rmse: np.ndarray
+    reference: np.ndarray
+    starting_up: np.ndarray  # bool: not converged by half the recording
+    unjudged: list = field(default_factory=list)  # per config: why its noise/settling is unknown
+
+
+class _Trial:
+    """A recording prepared for scoring: its inputs, its holds, the steps between them."""
+
+    def __init__(self, inputs: ReplayInputs) -> None:
+        self.inputs = inputs
+        self.path = inputs.path
+        self.unwrap = unwraps(inputs)
+        self.holds = _holds(inputs)
+        self.steps = _steps_between(inputs, self.holds)  # k: holds[k] → holds[k + 1] is a step
+        self.kind = "steps" if self.steps else "static"
+        self.has_references = any(h.reference_deg is not None for h in self.holds)
+        self.boot_starts = [span.lo for span in inputs.spans]
+
+    def score(
+        self, configs: tuple[KalmanConfig, ...], *, hold_noise: bool, truth: bool, reference: bool
+    ) -> _Scores:
+        inputs = self.inputs
+        n_cfg, n = len(configs), len(inputs.t)
+        result = run_kalman(inputs, configs, unwrap=self.unwrap)
+        out = _Scores(
+            noise=np.full(n_cfg, np.inf),
+            response=np.full(n_cfg, np.inf),
+            rmse=np.full(n_cfg, np.nan),
+            reference=np.full(n_cfg, np.nan),
+            starting_up=np.zeros(n_cfg, dtype=bool),
+            unjudged=[None] * n_cfg,
+        )
+        for i, config in enumerate(configs):
+            angle = np.asarray(result.angle[i], dtype=np.float64)
+            # past the filter's start-up in each boot (replay's noise window, the same rule)
+            mask = settled_mask(inputs.dt, self.boot_starts, [config] * len(self.boot_starts))
+            settled = int(np.argmax(mask)) if mask.any() else n
+            if truth and inputs.truth is not None:
+                out.rmse[i] = against_truth(inputs.t, angle, inputs.truth).rmse_deg
+            if reference and self.has_references:
+                out.reference[i] = self._reference_error(angle)
+            if np.count_nonzero(mask) < MAX_SETTLING_SHARE * n:
+                out.starting_up[i] = True
+                out.unjudged[i] = STARTING_UP
+                continue
+            if self.kind == "static":
+                out.noise[i] = noise_stats(angle, scored=mask).std_iqr
+                out.response[i] = inputs.t[settled]
+                continue
+            settled_from, reason = self._step_settling(angle)
+            if reason is None:
+                out.response[i] = max(settled_from[k + 1] - self.holds[k].end_s for k in self.steps)
+                if hold_noise:
+                    out.noise[i], reason = self._hold_noise(angle, settled, settled_from)
+            out.unjudged[i] = reason
+        return out
+
+    def _step_settling(self, angle: np.ndarray) -> tuple[dict[int, float], str | None]:
+        """When each hold entered by a step is settled (the steps metric's settling time after
+        the hold before ends), or why it never is."""
+        t = self.inputs.t
+        settled_from = {}
+        for k in self.steps:
+            try:
+                response = step_response(t, angle, before=self.holds[k], after=self.holds[k + 1])
+            except DataError:  # the estimate does not step at all
+                return {}, NEVER_SETTLES
+            if response.settling_time_s is None:
+                return {}, NEVER_SETTLES
+            settled_from[k + 1] = self.holds[k].end_s + response.settling_time_s
+        return settled_from, None
+
+    def _hold_noise(
+        self, angle: np.ndarray, settled: int, settled_from: dict[int, float]
+    ) -> tuple[float, str | None]:
+        """Mean of the holds' std (tiltlog.metrics.holds), each from when it is settled: a hold
+        a step leads into from that step's settling, every hold after the filter's start-up.
+        A hold no step leads into (the first) is left out when the start-up takes more than
+        half of it: the start-up is no response to a step."""
+        t = self.inputs.t
+        start_up = float(t[settled])
+        scored = []
+        for k, hold in enumerate(self.holds):
+            end = min(hold.end_s, float(t[-1]))
+            entered = settled_from.get(k)
+            start = max(hold.start_s, start_up, -math.inf if entered is None else entered)
+            if end - start < MAX_SETTLING_SHARE * (end - hold.start_s):
+                if entered is None:
+                    continue
+                return math.inf, HOLD_UNSETTLED
+            # from the sample it settled at, whatever the rounding of the sum that found it
+            scored.append(Hold(start - 1e-9, end, hold.reference_deg))
+        if not scored:
+            return math.inf, HOLD_UNSETTLED
+        try:
+            held = hold_accuracy(t, angle, scored)
+        except DataError:  # a hold of too few samples
+            return math.inf, HOLD_UNSETTLED
+        return float(np.mean([h.std_deg for h in held])), None
+
+    def _reference_error(self, angle: np.ndarray) -> float:
+        held = [h for h in self.holds if h.reference_deg is not None]
+        try:
+            errors = [abs(h.error_deg) for h in hold_accuracy(self.inputs.t, angle, held)]
+        except DataError:
+            return math.nan
+        return float(np.mean(errors)) if errors else math.nan
+
+    def describe(self) -> str:
+        name = self.path.name
+        if self.kind == "static":
+            return f"{name} (static)"
+        return f"{name} ({len(self.steps)} step{'s' if len(self.steps) != 1 else ''})"
+
+
+def _holds(inputs: ReplayInputs) -> tuple[Hold, ...]:
+    """The recording's holds as the metrics take them: given (markers, the truth), else, for an
+    experiment that moves between holds, the still stretches found in the data."""
+    if inputs.holds or not inputs.session.experiment.steps_between_holds:
+        return tuple(inputs.holds)
     try:
-        responses = step_responses(inputs.t, angle, holds, reference=inputs.truth)
+        return detect_holds(
+            inputs.t, inputs.gyro_rate, inputs.acc_angle, references=inputs.references
+        )
     except DataError:
-        return []
-    return [s.settling_time_s if s.settling_time_s is not None else np.inf for s in responses]
+        return ()
+
+
+def _steps_between(inputs: ReplayInputs, holds: tuple[Hold, ...]) -> tuple[int, ...]:
+    """Indices k where the board steps from holds[k] to holds[k + 1]: their reference angles
+    (or, without them, their accelerometer levels) differ by more than the settling band."""
+    steps = []
+    t, acc = inputs.t, inputs.acc_angle
+    for k, (before, after) in enumerate(zip(holds, holds[1:])):
+        if before.reference_deg is not None and after.reference_deg is not None:
+            size = after.reference_deg - before.reference_deg
+        else:
+            size = _mean_between(t, acc, after.start_s, after.end_s) - _mean_between(
+                t, acc, before.start_s, before.end_s
+            )
+        if abs(size) >= 2 * SETTLING_BAND_DEG:
+            steps.append(k)
+    return tuple(steps)
+
+
+def _mean_between(t: np.ndarray, values: np.ndarray, start: float, end: float) -> float:
+    inside = values[(t >= start) & (t <= end)]
+    return float(np.mean(inside)) if inside.size else math.nan
+
+
+# ---- over every recording ---------------------------------------------------------------------
+
+
+class _Scorer:
+    """Scores configurations over every recording under the options' objective."""
+
+    def __init__(self, trials: list[_Trial], options: TuneOptions) -> None:
+        self.trials = trials
+        self.options = options
+        static = [t for t in trials if t.kind == "static"]
+        steps = [t for t in trials if t.kind == "steps"]
+        if options.objective == "truth" and any(t.inputs.truth is None for t in trials):
+            raise TuneError(
+                "The truth objective needs ground truth in every recording; it is only in "
+                "simulated ones (tiltlog simulate). Use --objective noise or reference instead."
+            )
+        if options.objective == "reference" and not any(t.has_references for t in trials):
+            raise TuneError(
+                "The reference objective needs holds with reference angles (record with "
+                "--ref-angles or mark them while recording); none were found."
+            )
+        if options.objective == "noise":
+            for trial in trials:
+                experiment = trial.inputs.session.experiment
+                if trial.kind == "static" and (
+                    experiment.unwraps or experiment.steps_between_holds
+                ):
+                    raise TuneError(
+                        f"{trial.path} is a {experiment} recording but holds no steps between "
+                        "holds to score, so it gives neither the noise nor a settling time; "
+                        "tune the noise objective on static and step recordings, or use "
+                        "--objective truth."
+                    )
+        self.noise_from = static or steps
+        self.settling_from = steps or static
+        self.response_kind = "step settling" if steps else "convergence"
+        self.evaluations = 0
+
+    def sources(self) -> tuple[str, ...]:
+        if self.options.objective != "noise":
+            names = ", ".join(t.path.name for t in self.trials)
+            return (f"{self.options.objective}: averaged over {names}",)
+        noise_names = ", ".join(t.describe() for t in self.noise_from)
+        settle_names = ", ".join(t.describe() for t in self.settling_from)
+        if self.noise_from[0].kind == "static":
+            noise = f"noise: std after the filter's start-up, from {noise_names}"
+        else:
+            noise = f"noise: each hold's std once it has settled, from {noise_names}"
+        if self.settling_from[0].kind == "steps":
+            settle = f"settling: the slowest step into ±{SETTLING_BAND_DEG:g}°, from {settle_names}"
+        else:
+            settle = f"response: the filter's start-up (no steps), from {settle_names}"
+        return (noise, settle)
+
+    def evaluate(self, configs: tuple[KalmanConfig, ...], *, refined: bool) -> list[Candidate]:
+        """Every configuration's candidate. Configurations with the same ratios to R_measure
+        filter identically (see the module docstring): each such group runs once."""
+        unique = tuple({_ratio_key(c): c for c in configs}.values())
+        scored = self._evaluate(unique, refined=refined)
+        by_key = {_ratio_key(c.config): c for c in scored}
+        return [
+            dataclasses.replace(by_key[_ratio_key(config)], config=config) for config in configs
+        ]
+
+    def _evaluate(self, configs: tuple[KalmanConfig, ...], *, refined: bool) -> list[Candidate]:
+        objective = self.options.objective
+        scores = {
+            id(trial): trial.score(
+                configs,
+                hold_noise=trial.kind == "steps" and trial in self.noise_from,
+                truth=objective == "truth",
+                reference=objective == "reference",
+            )
+            for trial in self.trials
+        }
+        self.evaluations += len(configs)
+        candidates = []
+        for i, config in enumerate(configs):
+            noise = float(np.mean([scores[id(t)].noise[i] for t in self.noise_from]))
+            response = float(max(scores[id(t)].response[i] for t in self.settling_from))
+            rmse = reference = None
+            excluded = next(
+                (STARTING_UP for t in self.trials if scores[id(t)].starting_up[i]), None
+            )
+            if objective == "truth":
+                rmse = float(np.mean([scores[id(t)].rmse[i] for t in self.trials]))
+                score = rmse
+            elif objective == "reference":
+                errors = [scores[id(t)].reference[i] for t in self.trials if t.has_references]
+                reference = float(np.nanmean(errors)) if not np.isnan(errors).all() else None
+                score = math.inf if reference is None else reference
+            else:
+                score = noise
+                if excluded is None:
+                    reasons = [scores[id(t)].unjudged[i] for t in self.settling_from]
+                    reasons += [scores[id(t)].unjudged[i] for t in self.noise_from]
+                    excluded = next((r for r in reasons if r is not None), None)
+                # settling times are differences of sample times: allow their rounding
+                if excluded is None and response > self.options.max_settling_s + 1e-9:
+                    excluded = too_slow(self.options.max_settling_s)
+            if excluded is not None or not math.isfinite(score):
+                excluded = excluded or NO_SCORE
+                score = math.inf
+            candidates.append(
+                Candidate(
+                    config=config,
+                    noise_deg=noise,
+                    response_s=response,
+                    rmse_deg=rmse,
+                    reference_error_deg=reference,
+                    score=score,
+                    excluded=excluded,
+                    refined=refined,
+                )
+            )
+        return candidates
+
+    def merit(self, candidate: Candidate) -> float:
+        """What the optimiser minimises: the score where the candidate can win; else, above
+        every score, how far it is from the --max-settling bound (so the search walks towards
+        it); above that, a candidate that cannot be judged."""
+        if candidate.excluded is None:
+            return candidate.score
+        if candidate.excluded == too_slow(self.options.max_settling_s):
+            excess = candidate.response_s / self.options.max_settling_s - 1.0
+            return 1e3 * (1.0 + excess) + candidate.noise_deg
+        return 1e9
+
+
+# ---- the search -------------------------------------------------------------------------------
 
 
 def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False) -> TuneResult:
     if not files:
         raise ConfigError("Give at least one recording to tune on.")
-    configs = options.configs()
-    per_trial = []
-    with progress("tuning", total=len(files), enabled=show_progress) as step:
+    grid = options.configs()
+    trials = []
+    with progress("reading", total=len(files), enabled=show_progress) as step:
         for path in files:
-            per_trial.append(_score_trial(prepare(open_recording(path)), configs))
+            trials.append(_Trial(prepare(open_recording(path))))
             step()
-    stack = {
-        k: np.vstack([t[k] for t in per_trial]) for k in ("noise", "response", "rmse", "reference")
-    }
-    mean = {k: v.mean(axis=0) for k, v in stack.items()}
-    score = _objective(options, mean)
-    candidates = [
-        Candidate(
-            config=c,
-            noise_deg=float(mean["noise"][i]),
-            response_s=float(mean["response"][i]),
-            rmse_deg=None if np.isnan(mean["rmse"][i]) else float(mean["rmse"][i]),
-            reference_error_deg=None
-            if np.isnan(mean["reference"][i])
-            else float(mean["reference"][i]),
-            score=float(score[i]),
-        )
-        for i, c in enumerate(configs)
-    ]
-    candidates.sort(key=lambda c: c.score)
-    has_steps = all(bool(t["has_steps"][0]) for t in per_trial)
+    scorer = _Scorer(trials, options)
+    with progress("grid", total=len(grid), enabled=show_progress) as step:
+        pool = []
+        for lo in range(0, len(grid), 64):
+            chunk = grid[lo : lo + 64]
+            pool += scorer.evaluate(chunk, refined=False)
+            step(len(chunk))
+    if options.refine:
+        pool += _refine(scorer, pool, grid, show_progress=show_progress)
+    pool.sort(key=lambda c: (c.score, scorer.merit(c)))
     return TuneResult(
         options.objective,
-        tuple(candidates),
-        "step settling" if has_steps else "convergence",
+        tuple(pool),
+        scorer.response_kind,
         len(files),
+        sources=scorer.sources(),
+        grid_size=len(grid),
+        max_settling_s=options.max_settling_s if options.objective == "noise" else None,
     )
 
 
-def _objective(options: TuneOptions, mean: dict[str, np.ndarray]) -> np.ndarray:
-    """Each candidate's score under the objective (smaller is better, inf: cannot win)."""
-    if options.objective == "truth":
-        if np.isnan(mean["rmse"]).any():
-            raise TuneError(
-                "The truth objective needs ground truth in every recording; it is only in "
-                "simulated ones (tiltlog simulate). Use --objective noise or reference instead."
-            )
-        score = mean["rmse"]
-    elif options.objective == "reference":
-        if np.isnan(mean["reference"]).all():
-            raise TuneError(
-                "The reference objective needs holds with reference angles (record with "
-                "--ref-angles or mark them while recording); none were found."
-            )
-        score = np.where(np.isnan(mean["reference"]), np.inf, mean["reference"])
-    else:
-        score = np.where(mean["response"] <= options.max_settling_s, mean["noise"], np.inf)
-        if not np.isfinite(score).any():
-            raise TuneError(
-                f"No configuration responds within {options.max_settling_s:g} s; allow a "
-                "longer --max-settling or widen the search (--q, --q-bias, --r)."
-            )
-    # A filter still starting up when a recording ends has not shown how it behaves: it may
-    # score well only by ignoring the accelerometer. It cannot win any objective.
-    score = np.where(np.isfinite(mean["noise"]), score, np.inf)
-    if not np.isfinite(score).any():
-        raise TuneError(
-            "No configuration settles within these recordings; record longer or widen the "
-            "search (--q, --q-bias, --r)."
+def _ratio_key(config: KalmanConfig) -> tuple[float, float]:
+    """Equal for configurations that filter identically (equal ratios to R_measure)."""
+    q, q_bias = _ratios(config)
+    return (round(q, 9), round(q_bias, 9))
+
+
+def _ratios(config: KalmanConfig) -> tuple[float, float]:
+    return (
+        math.log10(config.q_angle / config.r_measure),
+        math.log10(config.q_bias / config.r_measure),
+    )
+
+
+def _config_at(x: np.ndarray, r: float) -> KalmanConfig:
+    def rounded(value: float) -> float:
+        return float(f"{value:.{SIGNIFICANT}g}")
+
+    return KalmanConfig(
+        q_angle=rounded(r * 10.0 ** float(x[0])),
+        q_bias=rounded(r * 10.0 ** float(x[1])),
+        r_measure=rounded(r),
+    )
+
+
+def _refine(
+    scorer: _Scorer, pool: list[Candidate], grid, *, show_progress: bool
+) -> list[Candidate]:
+    """Nelder-Mead (scipy.optimize) from the best few distinct grid candidates, over the
+    log10 ratios Q_angle/R and Q_bias/R (the filter depends on nothing else)."""
+    from scipy.optimize import minimize
+
+    ranked = sorted((c for c in pool if scorer.merit(c) < 1e9), key=scorer.merit)
+    seeds: list[Candidate] = []
+    for candidate in ranked:
+        x = np.array(_ratios(candidate.config))
+        if all(np.max(np.abs(x - np.array(_ratios(s.config)))) > 0.25 for s in seeds):
+            seeds.append(candidate)
+        if len(seeds) == REFINE_SEEDS:
+            break
+    if not seeds:
+        return []
+    ratios = np.array([_ratios(c) for c in grid])
+    bounds = list(
+        zip(
+            ratios.min(axis=0) - REFINE_MARGIN_DECADES,
+            ratios.max(axis=0) + REFINE_MARGIN_DECADES,
         )
-    return score
+    )
+    found: dict[KalmanConfig, Candidate] = {c.config: c for c in pool}
+    new: list[Candidate] = []
+    with progress("refining", total=len(seeds) * REFINE_EVALUATIONS, enabled=show_progress) as step:
+        for seed in seeds:
+            r = seed.config.r_measure
+
+            def merit(x: np.ndarray, r: float = r, step: Callable = step) -> float:
+                config = _config_at(x, r)
+                if config not in found:
+                    candidate = scorer.evaluate((config,), refined=True)[0]
+                    found[config] = candidate
+                    new.append(candidate)
+                    step()
+                return scorer.merit(found[config])
+
+            x0 = np.array(_ratios(seed.config))
+            simplex = np.array([x0, x0 + [0.5, 0.0], x0 + [0.0, 0.5]])
+            minimize(
+                merit,
+                x0,
+                method="Nelder-Mead",
+                bounds=bounds,
+                options={
+                    "initial_simplex": np.clip(simplex, *np.array(bounds).T),
+                    "maxfev": REFINE_EVALUATIONS,
+                    "xatol": 10.0**-SIGNIFICANT,
+                    "fatol": 1e-6,
+                },
+            )
+    return new
+
+
+# ---- the report -------------------------------------------------------------------------------
+
+
+def _seconds(value: float) -> str:
+    return f"{value:.3f} s" if math.isfinite(value) else "never"
+
+
+def _degrees(value: float) -> str:
+    return f"{value:.4f}°" if math.isfinite(value) else "—"
+
+
+def _options_text(config: KalmanConfig) -> str:
+    return f"--q {config.q_angle:.6g} --q-bias {config.q_bias:.6g} --r {config.r_measure:.6g}"
+
+
+def record_command(config: KalmanConfig) -> str:
+    """The command that records with this configuration on the board."""
+    return f"tiltlog record --port auto {_options_text(config)}"
+
+
+def no_winner_sentence(result: TuneResult) -> str:
+    """Why a tune has no best configuration (one sentence)."""
+    if result.max_settling_s is not None:
+        front = result.pareto()
+        fastest = f"; the fastest found settles in {front[0].response_s:.3f} s" if front else ""
+        return (
+            f"No configuration found responds within {result.max_settling_s:g} s"
+            f"{fastest}; allow a longer --max-settling or widen the search (--q, --q-bias, --r)."
+        )
+    return (
+        "No configuration settles within these recordings; record longer or widen the "
+        "search (--q, --q-bias, --r)."
+    )
 
 
 def format_tune(result: TuneResult, *, top: int = 10) -> str:
     best = result.best
+    kind = result.response_kind
+    refined = sum(c.refined for c in result.candidates)
+    searched = f"{result.grid_size} on the grid" + (f", {refined} refined" if refined else "")
     lines = [
-        f"Best configuration for objective '{result.objective}' over {result.trials} "
-        f"recording(s), {len(result.candidates)} candidates:",
-        f"  --q {best.config.q_angle:.6g} --q-bias {best.config.q_bias:.6g} "
-        f"--r {best.config.r_measure:.6g}",
-        f"  noise {best.noise_deg:.4f}°, {result.response_kind} {best.response_s:.3f} s"
-        + (f", RMSE vs truth {best.rmse_deg:.4f}°" if best.rmse_deg is not None else "")
-        + (
-            f", reference error {best.reference_error_deg:.4f}°"
-            if best.reference_error_deg is not None
-            else ""
-        ),
+        f"Objective '{result.objective}' over {result.trials} recording(s), "
+        f"{len(result.candidates)} configurations ({searched}):",
+        *(f"  {s}" for s in result.sources),
         "",
-        f"Top {min(top, len(result.candidates))}:",
     ]
-    for c in result.candidates[:top]:
+    if best is None:
+        lines.append("No configuration can win: see why below, and the trade-off that exists.")
+    else:
+        extra = ""
+        if best.rmse_deg is not None:
+            extra += f", RMSE vs truth {best.rmse_deg:.4f}°"
+        if best.reference_error_deg is not None:
+            extra += f", reference error {best.reference_error_deg:.4f}°"
+        lines += [
+            "Best configuration" + (" (refined off the grid)" if best.refined else "") + ":",
+            f"  {_options_text(best.config)}",
+            f"  noise {_degrees(best.noise_deg)}, {kind} {_seconds(best.response_s)}{extra}",
+            "",
+            f"Top {min(top, len(result.ranked))} (nearly equal filters listed once):",
+        ]
+        for c in _distinct(result.ranked, top):
+            lines.append(
+                f"  {config_label(c.config):<34} score {c.score:.5g}  noise "
+                f"{_degrees(c.noise_deg)}  {kind} {_seconds(c.response_s)}"
+            )
+    exclusions = result.exclusions()
+    if exclusions:
+        reasons = "; ".join(f"{n} {why}" for why, n in exclusions.most_common())
         lines.append(
-            f"  {config_label(c.config):<34} score {c.score:.5g}  noise "
-            f"{c.noise_deg:.4f}°  {result.response_kind} {c.response_s:.3f} s"
+            f"Excluded {sum(exclusions.values())} of {len(result.candidates)} (cannot win): "
+            f"{reasons}."
         )
-    lines += ["", f"Trade-off (Pareto front: noise against {result.response_kind} time):"]
-    for c in result.pareto()[:15]:
-        lines.append(f"  {c.response_s:8.3f} s  {c.noise_deg:.4f}°  {config_label(c.config)}")
+    front = _thin(result.pareto(), 15)
+    lines += ["", f"Trade-off (Pareto front: noise against {kind} time):"]
+    if not front:
+        lines.append("  (no configuration could be judged)")
+    for c in front:
+        mark = "" if c.excluded is None else "  (too slow)"
+        lines.append(
+            f"  {_seconds(c.response_s):>9}  {_degrees(c.noise_deg)}  {config_label(c.config)}"
+            f"{mark}"
+        )
+    if best is not None:
+        lines += ["", "Record with it on the board:", f"  {record_command(best.config)}"]
     return "\n".join(lines)
+
+
+def _distinct(candidates: tuple[Candidate, ...], count: int) -> list[Candidate]:
+    """The first count candidates whose filters differ: Q_angle/R or Q_bias/R by more than
+    5 % (0.02 in log10) from every one listed before."""
+    listed: list[Candidate] = []
+    for c in candidates:
+        x = np.array(_ratios(c.config))
+        if all(np.max(np.abs(x - np.array(_ratios(o.config)))) > 0.02 for o in listed):
+            listed.append(c)
+            if len(listed) == count:
+                break
+    return listed
+
+
+def _thin(front: list[Candidate], count: int) -> list[Candidate]:
+    """At most count points of the front, spread evenly along it (its ends kept)."""
+    if len(front) <= count:
+        return front
+    keep = np.unique(np.linspace(0, len(front) - 1, count).round().astype(int))
+    return [front[i] for i in keep]
