@@ -7,7 +7,6 @@ from pathlib import Path
 from urllib.parse import urlencode
 
 from tiltlog.errors import ConfigError
-from tiltlog.experiments import Experiment
 from tiltlog.record import RecordOptions, RecordResult, record_session
 from tiltlog.sim.scenarios import SCENARIO_NAMES
 
@@ -39,18 +38,6 @@ def scenario_url(scenario: str, options: dict[str, str], *, speed: str = "max") 
     return f"sim://{scenario}?{urlencode(query)}"
 
 
-def scenario_session_facts(scenario: str, options: dict[str, str]):
-    """(duration_s, reference angles, the study's experiment it reproduces) of the scenario;
-    refuses bad options. A user's angle file is a free recording."""
-    from tiltlog.sim.url import parse_sim_url
-
-    sim = parse_sim_url(scenario_url(scenario, options))
-    from tiltlog.sim.scenarios import make_scenario
-
-    scen = make_scenario(sim.scenario, dict(sim.scenario_options))
-    return scen.duration_s, tuple(scen.reference_angles_deg), Experiment.numbered(scen.experiment)
-
-
 def simulate_to_file(
     scenario: str,
     output: Path,
@@ -60,22 +47,20 @@ def simulate_to_file(
     trial: int = 1,
     note: str = "",
 ) -> RecordResult:
-    """Records the whole scenario from the simulated device into `output`."""
+    """Records the whole scenario from the simulated device into `output`: its length, the
+    experiment it reproduces and its reference angles come from the sim:// port, as for
+    `tiltlog record --port sim://…` (tiltlog.record)."""
     options = dict(options or {})
     if scenario not in SCENARIO_NAMES:
         raise ConfigError(
             f"Unknown scenario {scenario!r}; choose one of {', '.join(SCENARIO_NAMES)}."
         )
-    duration, references, experiment = scenario_session_facts(scenario, options)
     return record_session(
         RecordOptions(
             port=scenario_url(scenario, options),
             output=output,
-            duration_s=duration,
-            experiment=experiment,
             trial=trial,
             note=note,
-            ref_angles=references,
             force=force,
             live=False,
         )
