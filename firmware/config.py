@@ -12,7 +12,9 @@ SCL_PIN = 5
 I2C_FREQ = 400000  # fast mode; the MPU6050 supports 400 kHz
 LED_PIN = 18  # the study's "recording" LED: lit while streaming; None for no LED
 
-FW_VERSION = (0, 1, 0)
+# 0.2.0: the on-board filter folds its angle state into [-180, 180) (a long rotation kept its
+# float32 resolution); replay reproduces 0.1.x boards only up to their first ±180° crossing.
+FW_VERSION = (0, 2, 0)
 
 SETTINGS = {
     "i2c_addr": 0x68,  # 0x69 when the breakout's AD0 pin is tied high

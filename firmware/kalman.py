@@ -21,6 +21,8 @@ class Kalman:
         y = new_angle - angle
         if y >= 180 or y < -180: y = (y + 180) % 360 - 180   (Python's floored %)
         angle += K0 * y
+        if angle >= 180: angle -= 360
+        elif angle < -180: angle += 360
         bias += K1 * y
         P00_old = P00; P01_old = P01
         P00 -= K0 * P00_old
@@ -30,8 +32,13 @@ class Kalman:
 
     The innovation y is wrapped into [-180, 180) so a measurement crossing +-180 deg is not a
     360 deg jump; the wrap is skipped when y is already in range, so the usual case carries no
-    extra rounding. The angle state itself is not wrapped. reset(angle) starts the filter
-    over: angle = the given (first accelerometer) angle, bias = 0, P = 0.
+    extra rounding. The angle state is folded back by one turn when it leaves [-180, 180),
+    so it never grows on a rotation: in float32 a state of 100,000 deg resolves only 0.0078
+    deg. The fold is exact (x - 360 has no rounding for 180 <= |x| <= 720, Sterbenz) and
+    costs two comparisons when the angle is in range; a state more than a turn out (only
+    from a step of more than a turn) comes back one turn per update. update() returns, and
+    the board sends, this folded angle. reset(angle) starts the filter over: angle = the
+    given (first accelerometer) angle, bias = 0, P = 0.
     """
 
     def __init__(self, q_angle=0.001, q_bias=0.003, r_measure=0.03):
@@ -70,6 +77,10 @@ class Kalman:
         if y >= 180.0 or y < -180.0:
             y = (y + 180.0) % 360.0 - 180.0
         angle = angle + k0 * y
+        if angle >= 180.0:
+            angle = angle - 360.0
+        elif angle < -180.0:
+            angle = angle + 360.0
         self.bias = self.bias + k1 * y
         self.p00 = p00 - k0 * p00
         self.p01 = p01 - k0 * p01

@@ -1,5 +1,6 @@
 """The Kalman filter: the library's equations, its fast paths, float32 and angle wrap."""
 
+import struct
 import subprocess
 import sys
 import tempfile
@@ -19,6 +20,7 @@ from tiltlog.kalman import (
     board_acc_angle,
     board_dt,
     board_gyro_rate,
+    board_replica,
     kalman_filter,
     kalman_reference,
 )
@@ -111,37 +113,65 @@ def test_float32_differs_from_float64_by_a_small_documented_amount():
     acc, rate, dt, _ = tilt_recording(n=12000, seed=4)
     f64 = kalman_filter(acc, rate, dt).angle[0]
     f32 = kalman_filter(acc, rate, dt, precision="float32").angle[0]
-    board_values = kalman_filter(acc, rate, dt, precision="float32", unwrap_output=True).angle
+    board_values = board_replica(acc, rate, dt, KalmanConfig(), precision="float32")
     assert board_values.dtype == np.float32  # the state itself, exactly the board's values
+    np.testing.assert_array_equal(f32, board_values)  # in range: the wrapped output is the state
     difference = np.abs(f64 - f32)
     assert 0 < difference.max() < 2e-3  # degrees: float32 rounding, far below the 0.06° noise
     assert np.sqrt(np.mean(difference**2)) < 5e-4
 
 
-def firmware_filter_run(acc, rate, dt, config):
+def firmware_filter_run(acc, rate, dt, config, f=np.float32):
     """The board's own Kalman class (firmware/kalman.py) fed numpy float32 scalars, so each of
-    its operations rounds to float32 exactly as MicroPython's float32 does on the RP2040."""
-    f = np.float32
+    its operations rounds to float32 exactly as MicroPython's float32 does on the RP2040 (or,
+    with f=float, as the simulator's CPython runs it)."""
     board = firmware_kalman.Kalman(f(config.q_angle), f(config.q_bias), f(config.r_measure))
     board.reset(f(acc[0]))
     angles = [board.angle]
     for i in range(1, len(acc)):
         angles.append(board.update(f(acc[i]), f(rate[i]), f(dt[i])))
-    assert all(type(value) is np.float32 for value in angles)  # nothing widened to float64
-    return np.array(angles, dtype=np.float32)
+    assert all(type(value) is f for value in angles)  # nothing widened to float64
+    return np.array(angles, dtype=np.float32 if f is np.float32 else np.float64)
 
 
 @pytest.mark.parametrize("backend", ["numba", "numpy", "python"])
 def test_float32_mode_is_the_firmware_filter_bit_for_bit(backend):
     acc, rate, dt, _ = tilt_recording(n=3000, seed=9)
-    wheel_acc, wheel_rate, wheel_dt, _ = rotating_wheel(n=3000, rate_dps=-230.0)
+    wheel_acc, wheel_rate, wheel_dt, truth = rotating_wheel(n=3000, rate_dps=-230.0)
     config = KalmanConfig(q_angle=0.002, q_bias=0.004, r_measure=0.05)
     for a, r, d in ((acc, rate, dt), (wheel_acc, wheel_rate + 0.3, wheel_dt)):
         board = firmware_filter_run(a, r, d, config)
-        host = kalman_filter(a, r, d, config, precision="float32", unwrap_output=True,
-                             backend=backend).angle[0]  # fmt: skip
+        host = board_replica(a, r, d, config, precision="float32", backend=backend)
+        assert host.dtype == np.float32
         np.testing.assert_array_equal(host, board)
-    assert np.ptp(board) > 3 * 360.0  # the wheel really went round, through the wrap, many times
+        wrapped = kalman_filter(a, r, d, config, precision="float32", backend=backend).angle[0]
+        np.testing.assert_array_equal(wrapped[1:], board[1:])  # the state is in range: as is
+    # The wheel went round many times, and the board's state stayed within one turn.
+    assert np.all((board >= -180.0) & (board < 180.0)) and np.ptp(truth) > 3 * 360.0
+    # The continuous output is that state plus whole turns, and follows the wheel.
+    unwrapped = kalman_filter(a, r, d, config, precision="float32", unwrap_output=True,
+                              backend=backend).angle[0]  # fmt: skip
+    assert unwrapped.dtype == np.float64
+    turns = (unwrapped - board) / 360.0
+    np.testing.assert_array_equal(turns, np.round(turns))
+    error = np.abs(unwrapped - truth)  # the gyro's 0.3 °/s offset is learned in a few seconds
+    assert np.all(np.diff(unwrapped) < 0) and error.max() < 0.2 and error[-1000:].max() < 1e-3
+
+
+def test_board_replica_in_float64_is_the_firmware_on_cpython_as_its_frame_packs_it():
+    # The simulator runs firmware/kalman.py on CPython (float64) and sends struct "<f".
+    acc, rate, dt, _ = rotating_wheel(n=2000, rate_dps=310.0)
+    rate = rate - 0.7
+    config = KalmanConfig(q_angle=0.004, q_bias=0.002, r_measure=0.02)
+    board = firmware_kalman.Kalman(config.q_angle, config.q_bias, config.r_measure)
+    board.reset(float(acc[0]))
+    sent = [board.angle] + [board.update(float(acc[i]), float(rate[i]), float(dt[i]))
+                            for i in range(1, len(acc))]  # fmt: skip
+    frames = np.frombuffer(struct.pack(f"<{len(sent)}f", *sent), dtype="<f4")
+    for backend in ("numba", "numpy", "python"):
+        replica = board_replica(acc, rate, dt, config, precision="float64", backend=backend)
+        np.testing.assert_array_equal(replica, frames)
+    assert max(sent) >= 179.0 and min(sent) < -179.0  # it folded many times
 
 
 def test_board_inputs_round_like_the_board():
@@ -301,8 +331,18 @@ def test_innovation_wrap_is_the_firmwares_floored_modulo_bit_for_bit(state, inno
         run = kalman_filter(acc, rate, dt, config, precision=precision, unwrap_output=True,
                             backend=backend)  # fmt: skip
         np.testing.assert_array_equal(run.angle[0], expected)
+    # The board's state is the same run folded by whole turns (exactly so in float32, where
+    # the unwrapped output is the float32 state plus 360 k in float64).
+    f = np.float32 if precision == "float32" else float
+    board = firmware_filter_run(acc, rate, dt, config, f).astype(np.float64)
+    turns = (np.array(expected) - board) / 360.0
+    if f is float:  # float64: the sum state + 360 k rounds, a hair
+        np.testing.assert_allclose(turns, np.round(turns), rtol=0, atol=1e-12)
+    else:
+        np.testing.assert_array_equal(turns, np.round(turns))
     if precision == "float32":
-        np.testing.assert_array_equal(firmware_filter_run(acc, rate, dt, config), expected)
+        replica = board_replica(acc, rate, dt, config, precision=precision)
+        np.testing.assert_array_equal(replica, board)
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
@@ -333,3 +373,71 @@ def test_the_python_loop_equals_the_compiled_one_bit_for_bit(precision, unwrap, 
     for field in ("angle", "bias", "gain", "final_bias", "final_p00"):
         a, b = getattr(runs[0], field), getattr(runs[1], field)
         assert (a is None and b is None) or (a.dtype == b.dtype and np.array_equal(a, b)), field
+
+
+def _unfolded_loop(acc, rate, dt, qa, qb, r, half, full):
+    out = np.empty_like(acc)
+    angle, bias = acc[0], qa - qa
+    p00 = p01 = p10 = p11 = bias
+    out[0] = angle
+    for i in range(1, acc.shape[0]):
+        step = dt[i]
+        angle += step * (rate[i] - bias)
+        p00 += step * (step * p11 - p01 - p10 + qa)
+        p01 -= step * p11
+        p10 -= step * p11
+        p11 += qb * step
+        k0 = p00 / (p00 + r)
+        k1 = p10 / (p00 + r)
+        y = acc[i] - angle
+        while y >= half:  # the short way round, a turn at a time
+            y -= full
+        while y < -half:
+            y += full
+        angle += k0 * y
+        bias += k1 * y
+        p00, p01, p10, p11 = p00 - k0 * p00, p01 - k0 * p01, p10 - k1 * p00, p11 - k1 * p01
+        out[i] = angle
+    return out
+
+
+def unfolded_filter(acc, rate, dt, config):
+    """The board's filter before the state fold, in the inputs' precision (float32 or float64):
+    the library's lines and the innovation wrap, transcribed on their own, the state unbounded.
+    Compiled (an hour at 100 Hz is 360,000 steps); every constant has the inputs' type."""
+    import numba
+
+    run = numba.njit(cache=True)(_unfolded_loop)
+    f = acc.dtype.type
+    return run(acc, rate, dt, f(config.q_angle), f(config.q_bias), f(config.r_measure),
+               f(180.0), f(360.0))  # fmt: skip
+
+
+def test_an_hour_of_wheel_in_float32_stays_within_a_hundredth_of_a_degree_of_float64():
+    # The study's Exp 5 wheel at 30 rpm (180 °/s), 100 Hz for an hour: 648,000° of rotation.
+    # Without the fold the float32 state reaches 6.5e5°, where a float32 step is 0.0625°.
+    rng = np.random.default_rng(5)
+    n = 360_000
+    dt = np.full(n, 0.01, dtype=np.float32)
+    t = np.arange(n) * 0.01
+    truth = -170.0 + 180.0 * t
+    acc = (np.mod(truth + rng.normal(0, 0.3, n) + 180.0, 360.0) - 180.0).astype(np.float32)
+    rate = (180.0 + 0.4 + rng.normal(0, 0.1, n)).astype(np.float32)
+    config = KalmanConfig()
+    # Both precisions get the same (float32) inputs: the difference is the arithmetic alone.
+    reference = unfolded_filter(acc.astype(np.float64), rate.astype(np.float64),
+                                dt.astype(np.float64), config)  # fmt: skip
+    assert reference[-1] > 640_000.0
+
+    board = board_replica(acc, rate, dt, config, precision="float32")
+    assert np.all((board >= -180.0) & (board < 180.0))
+    wrapped_error = np.abs(np.mod(board - reference + 180.0, 360.0) - 180.0)
+    assert wrapped_error.max() <= 0.01
+    continuous = kalman_filter(acc, rate, dt, config, precision="float32", unwrap_output=True)
+    assert np.abs(continuous.angle[0] - reference).max() <= 0.01
+
+    # The same hour without the fold (the firmware before it) fails the same bound: its last
+    # ten minutes sit where float32 steps are 0.03 to 0.06°.
+    unfolded = unfolded_filter(acc, rate, dt, config)
+    assert np.spacing(np.abs(unfolded[-1])) == np.float32(0.0625)
+    assert np.abs(unfolded.astype(np.float64) - reference).max() > 0.02

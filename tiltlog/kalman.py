@@ -20,6 +20,8 @@ device-clock interval ending at sample i; ``dt[0]`` is ignored)::
     if y >= 180 or y < -180:                       # wrap_innovation only
         y  = (y + 180) % 360 - 180                 # Python's floored %, as MicroPython's
     angle += K0 * y
+    if angle >= 180:   angle -= 360                # the state folded into one turn
+    elif angle < -180: angle += 360                # (wrap_innovation only)
     bias  += K1 * y
     P00_old, P01_old = P00, P01
     P00   -= K0 * P00_old
@@ -27,13 +29,23 @@ device-clock interval ending at sample i; ``dt[0]`` is ignored)::
     P10   -= K1 * P00_old
     P11   -= K1 * P01_old
 
-The library itself has no wrap line. With ``wrap_innovation`` (the default) the innovation goes
-the short way round, so an angle passing ±180° (a wheel) does not drive the filter through a
-360° transient; the wrap is skipped when y is already in range, so the usual step has no extra
-rounding. The state angle is not wrapped: it is continuous (the "unwrapped" output), and the
-wrapped output is that angle folded into [-180, 180) afterwards. This is firmware/kalman.py's
-``Kalman.update`` line for line; tests/test_kalman.py runs that very class in float32 against
-``precision="float32"`` here, bit for bit.
+The library itself has neither wrap line; ``wrap_innovation=False`` runs it so (the flag
+switches both). With ``wrap_innovation`` (the default, and the board's) the innovation goes the
+short way round, so an angle passing ±180° (a wheel) does not drive the filter through a 360°
+transient, and the state is folded back a turn when it leaves [-180, 180), so it stays within
+one turn. Unfolded, a 30 rpm wheel's state would be ~108,000° after 10 min, where a float32
+step is 0.0078°, and ~648,000° after an hour, where it is 0.0625°. Both lines are skipped while
+their value is in range, so the usual step has no extra rounding; the fold is exact when it
+runs (x − 360 rounds nothing for 180 ≤ |x| ≤ 720, Sterbenz's lemma), and a state more than a
+turn out (a first angle given out of range, or one step of more than a turn) comes back a turn
+per step. This is firmware/kalman.py's ``Kalman.update`` line for line; tests/test_kalman.py
+runs that very class in float32 against ``precision="float32"`` here, bit for bit.
+
+Outputs: :func:`board_replica` returns the state, float32, as the board sends it. The wrapped
+output is the state folded into [-180, 180) in float64: the state itself wherever that is in
+range (every sample after the first, for the board's inputs). The unwrapped output is
+continuous: the state plus 360° for each turn the fold took away, in float64, which is exact,
+so a long rotation loses no resolution in either precision.
 
 Equivalence with the textbook filter (what tests/test_kalman.py checks against filterpy):
 with ``F = [[1, -dt], [0, 1]]``, ``B = [[dt], [0]]``, ``u = newRate``, ``H = [[1, 0]]``,
@@ -46,7 +58,8 @@ for the optimal gain; only rounding differs (≈1e-16 relative).
 bootrom's add/sub/mul/div round correctly; fmod is exact): every input is rounded to float32
 first and every operation above is done in float32 in the order written. Use
 :func:`board_acc_angle`, :func:`board_gyro_rate` and :func:`board_dt` to rebuild the board's own
-inputs from raw counts.
+inputs from raw counts; of these only the accelerometer angle is not the board's to the bit
+(numpy's float32 arctan2 is not MicroPython's atan2f: docs/replay.md, ``--float32``).
 
 A sweep runs many configurations in ONE pass: the sample loop is outside, the configurations are
 the inner loop (contiguous, so it vectorises). numba is used when installed (imported lazily so
@@ -60,6 +73,7 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Literal
 
 import numpy as np
@@ -96,8 +110,8 @@ class KalmanResult:
     """Output of one pass; arrays are shaped (n_configs, n_samples)."""
 
     configs: tuple[KalmanConfig, ...]
-    # degrees, wrapped into [-180, 180) unless unwrapped was asked; float64, except the
-    # unwrapped angle in float32 precision, which stays float32: exactly the board's value
+    # degrees, float64: wrapped into [-180, 180), or continuous when unwrapped was asked (the
+    # board's own float32 values are board_replica's)
     angle: np.ndarray
     bias: np.ndarray | None  # °/s per sample, when keep_history (in the state's precision)
     gain: np.ndarray | None  # K0 per sample (0 at sample 0), when keep_history
@@ -123,11 +137,51 @@ def kalman_filter(
 ) -> KalmanResult:
     """Run one configuration, or sweep many in one pass, over the same samples.
 
-    ``out`` is an optional C-contiguous (n_samples, n_configs) buffer to write the angles into,
-    for repeated sweeps over one recording (float64, or float32 where the result is float32:
-    see KalmanResult.angle); the result's ``angle`` is then a view of it.
-    Writing a fresh output costs about as much as the filter itself on a slow-memory machine.
+    ``out`` is an optional C-contiguous float64 (n_samples, n_configs) buffer to write the
+    angles into, for repeated sweeps over one recording; the result's ``angle`` is then a view
+    of it. Writing a fresh output costs about as much as the filter itself on a slow-memory
+    machine.
     """
+    output = _UNWRAPPED if unwrap_output else _WRAPPED
+    return _run(acc_angle, gyro_rate, dt, configs, precision=precision, output=output,
+                wrap_innovation=wrap_innovation, keep_history=keep_history, backend=backend,
+                out=out)  # fmt: skip
+
+
+def board_replica(
+    acc_angle: np.ndarray,
+    gyro_rate: np.ndarray,
+    dt: np.ndarray | float,
+    config: KalmanConfig,
+    *,
+    precision: Precision,
+    backend: Backend = "auto",
+) -> np.ndarray:
+    """The angle the board sends, sample by sample, for one boot from its first sample.
+
+    One run of firmware/kalman.py as firmware/main.py drives it: sample 0 resets the filter
+    and sends its accelerometer angle, each later sample sends ``Kalman.update``'s folded
+    state (the innovation wrap on). Returns float32, as the SAMPLE frame carries it: with
+    ``precision="float32"`` (an RP2040, MicroPython's 32-bit floats; give it the board's own
+    inputs, :func:`board_acc_angle`, :func:`board_gyro_rate`, :func:`board_dt`) the state is
+    computed in float32 and returned as it is, bit for bit the board's; with ``"float64"``
+    (the firmware on CPython, the simulator) it is computed in float64 and rounded to float32
+    as the frame packs it. A recording with several boots calls it once per boot; ``backend``
+    is kalman_filter's (every backend gives the same bits).
+    """
+    result = _run(acc_angle, gyro_rate, dt, (config,), precision=precision, output=_STATE,
+                  wrap_innovation=True, keep_history=False, backend=backend, out=None)  # fmt: skip
+    return result.angle[0].astype(np.float32)
+
+
+# What the loops write per sample: the state folded into [-180, 180) in float64, the state plus
+# the turns the fold took away in float64 (continuous), or the state itself in its precision.
+_WRAPPED, _UNWRAPPED, _STATE = 0, 1, 2
+
+
+def _run(acc_angle, gyro_rate, dt, configs, *, precision, output, wrap_innovation,
+         keep_history, backend, out) -> KalmanResult:  # fmt: skip
+    """kalman_filter and board_replica: checks, buffers, the loop, the result."""
     configs = (configs,) if isinstance(configs, KalmanConfig) else tuple(configs)
     if not configs:
         raise ConfigError("A Kalman sweep needs at least one configuration.")
@@ -141,20 +195,21 @@ def kalman_filter(
     q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
     r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
     state = _initial_state(acc[0], n_cfg, dtype)
-    exact_state = precision == "float32" and unwrap_output  # the board's own float32 values
-    out_angle = _output_buffer(out, (n, n_cfg), np.float32 if exact_state else np.float64)
+    shift = np.zeros(n_cfg)  # degrees the state fold took away (360 a turn), for unwrapping
+    out_angle = _output_buffer(out, (n, n_cfg), dtype if output == _STATE else np.float64)
     history_rows = n if keep_history else 0
     out_bias = np.zeros((history_rows, n_cfg), dtype=dtype)
     out_gain = np.zeros((history_rows, n_cfg), dtype=dtype)
-    # half = +inf turns the innovation wrap off without a branch (see _make_kalman_loop).
+    # half = +inf turns the innovation wrap and the state fold off without a branch (see
+    # _make_kalman_loop).
     half = dtype(180.0) if wrap_innovation else dtype(np.inf)
     full = dtype(360.0)
 
-    loop, used = _select_loop(backend, wrap_output=not unwrap_output, keep_history=keep_history,
+    loop, used = _select_loop(backend, output=output, keep_history=keep_history,
                               work=n * n_cfg)  # fmt: skip
     loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full,
-         out_angle, out_bias, out_gain, *state)  # fmt: skip
-    if used in ("numpy", "python") and not unwrap_output:
+         out_angle, out_bias, out_gain, shift, *state)  # fmt: skip
+    if used in ("numpy", "python") and output == _WRAPPED:
         out_angle[:] = _fold(out_angle)
     angle = out_angle.T
     return KalmanResult(
@@ -165,7 +220,7 @@ def kalman_filter(
         final_bias=state[1].astype(np.float64),
         final_p00=state[2].astype(np.float64),
         precision=precision,
-        unwrapped=unwrap_output,
+        unwrapped=output == _UNWRAPPED,
         backend=used,
     )
 
@@ -179,7 +234,8 @@ def kalman_reference(
     precision: Precision = "float64",
     wrap_innovation: bool = True,
 ) -> tuple[list[float], list[float]]:
-    """The same filter as a plain scalar Python loop: (angle, bias) lists, the angle unwrapped.
+    """The same filter as a plain scalar Python loop: (angle, bias) lists, the angle unwrapped
+    (the folded state plus 360° per turn folded away, as kalman_filter's unwrap_output).
 
     It is the readable statement of the model that the fast paths are tested against, and the
     pure-Python baseline the benchmark compares them with. In float32 every value is a numpy
@@ -188,19 +244,23 @@ def kalman_reference(
     f = np.float32 if precision == "float32" else float
     run = _scalar_filter([f(x) for x in acc_angle], [f(x) for x in gyro_rate],
                          [f(x) for x in dt], config, f, wrap_innovation)  # fmt: skip
-    return [float(a) for a in run[0]], [float(b) for b in run[1]]
+    unwrapped = [float(a) + 360.0 * k for a, k in zip(run[0], run[4])]
+    return unwrapped, [float(b) for b in run[1]]
 
 
 def _scalar_filter(acc, rate, dt, config: KalmanConfig, f, wrap_innovation: bool):
     """The filter over lists of f-typed scalars (float, or numpy float32 to round as the board).
 
-    Returns (angles, biases, gains K0, final (P00, P01, P10, P11)); the angle is unwrapped.
+    Returns (angles, biases, gains K0, final (P00, P01, P10, P11), turns): the angle is the
+    state, folded into one turn (with wrap_innovation), and turns[i] counts the whole turns the
+    fold has taken away by sample i (+1 for each -360).
     """
     qa, qb, r = f(config.q_angle), f(config.q_bias), f(config.r_measure)
     half, full = f(180.0), f(360.0)
     angle, bias = acc[0], f(0.0)
     p00 = p01 = p10 = p11 = f(0.0)
-    angles, biases, gains = [angle], [bias], [f(0.0)]
+    turn = 0
+    angles, biases, gains, turns = [angle], [bias], [f(0.0)], [0]
     for i in range(1, len(acc)):
         new_angle, new_rate, step = acc[i], rate[i], dt[i]
         rate_i = new_rate - bias
@@ -216,6 +276,13 @@ def _scalar_filter(acc, rate, dt, config: KalmanConfig, f, wrap_innovation: bool
         if wrap_innovation and (y >= half or y < -half):
             y = (y + half) % full - half  # floored, in float32 too (numpy's % is Python's)
         angle += k0 * y
+        if wrap_innovation:
+            if angle >= half:
+                angle -= full
+                turn += 1
+            elif angle < -half:
+                angle += full
+                turn -= 1
         bias += k1 * y
         p00_old, p01_old = p00, p01
         p00 -= k0 * p00_old
@@ -225,15 +292,19 @@ def _scalar_filter(acc, rate, dt, config: KalmanConfig, f, wrap_innovation: bool
         angles.append(angle)
         biases.append(bias)
         gains.append(k0)
-    return angles, biases, gains, (p00, p01, p10, p11)
+        turns.append(turn)
+    return angles, biases, gains, (p00, p01, p10, p11), turns
 
 
 def board_acc_angle(a_num: np.ndarray, a_den: np.ndarray) -> np.ndarray:
     """The board's accelerometer angle, float32: ``math.degrees(math.atan2(a_num, a_den))``.
 
     MicroPython's degrees(x) is one multiply, ``x * (180 / pi)`` with the constant folded in
-    float32 (firmware/main.py uses it). numpy's float32 arctan2 and the board's atan2f may differ
-    in the last bit (neither promises correct rounding); the multiply is exact float32.
+    float32 (firmware/main.py uses it); that multiply is the board's to the bit. numpy's
+    float32 arctan2 is not the board's atan2f (MicroPython's lib/libm, from musl): over the
+    int16 count pairs 64 % of these angles are bit-identical to the board's where numpy uses
+    SVML (AVX-512 CPUs), 99.8 % where it uses glibc's atan2f, and the rest differ by 1 to 4
+    float32 steps, at most 3.1e-5° (docs/replay.md, ``--float32``).
     """
     num = np.asarray(a_num).astype(np.float32)
     den = np.asarray(a_den).astype(np.float32)
@@ -332,21 +403,28 @@ _inline_fold = None
 _inline_wrap = None
 
 
-def _make_kalman_loop(wrap_output: bool, keep_history: bool):
+def _make_kalman_loop(output: int, keep_history: bool):
     """The scalar loops, samples outside and configurations inside, for numba to compile.
 
-    The flags are closure constants, so numba compiles (and caches) one lean variant for each:
-    a store a variant does not need costs up to 30 %, and a run-time branch around it stops the
-    configuration loop from vectorising at all.
+    The output kind and the flag are closure constants, so numba compiles (and caches) one lean
+    variant for each: a store a variant does not need costs up to 30 %, and a run-time branch
+    around it stops the configuration loop from vectorising at all.
     """
+    wrap_output = output == _WRAPPED
+    unwrap_output = output == _UNWRAPPED
 
     def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
-             out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
+             out_angle, out_bias, out_gain, shift, angle, bias, p00, p01, p10, p11):  # fmt: skip
         n_cfg = q_angle.shape[0]
         zero = full - full  # constants in the state's precision (half may be +inf)
         per_turn = (full / full) / full  # 1/360 rounded: a quotient only needs to be near
         for c in range(n_cfg):
-            out_angle[0, c] = _inline_fold(angle[c]) if wrap_output else angle[c]
+            if wrap_output:
+                out_angle[0, c] = _inline_fold(angle[c])
+            elif unwrap_output:
+                out_angle[0, c] = angle[c] + shift[c]
+            else:
+                out_angle[0, c] = angle[c]
         for i in range(1, acc.shape[0]):
             new_angle = acc[i]
             new_rate = rate[i]
@@ -367,6 +445,9 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
                 k1 = q10 / s
                 y = _inline_wrap(new_angle - a, half, full, zero, per_turn)
                 a += k0 * y
+                up = a >= half  # the state fold, as selects (half = +inf: never)
+                down = a < -half
+                a = a - full if up else (a + full if down else a)
                 b += k1 * y
                 p00[c] = q00 - k0 * q00
                 p01[c] = q01 - k0 * q01
@@ -374,7 +455,14 @@ def _make_kalman_loop(wrap_output: bool, keep_history: bool):
                 p11[c] = q11 - k1 * q01
                 angle[c] = a
                 bias[c] = b
-                out_angle[i, c] = _inline_fold(a) if wrap_output else a  # float64, for output only
+                if wrap_output:
+                    out_angle[i, c] = _inline_fold(a)  # float64, for output only
+                elif unwrap_output:
+                    turned = shift[c] + (360.0 if up else (-360.0 if down else 0.0))
+                    shift[c] = turned
+                    out_angle[i, c] = a + turned  # float64: exact, continuous
+                else:
+                    out_angle[i, c] = a
                 if keep_history:
                     out_bias[i, c] = b
                     out_gain[i, c] = k0
@@ -393,10 +481,11 @@ def _fold(angle: np.ndarray) -> np.ndarray:
 
 
 def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
-                out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
+                out_angle, out_bias, out_gain, shift, angle, bias, p00, p01, p10, p11,
+                *, output):  # fmt: skip
     """The same steps with numpy arrays over configurations; the fallback without numba."""
     keep_history = out_bias.shape[0] > 0
-    out_angle[0] = angle  # the raw state: kalman_filter folds it afterwards when asked
+    out_angle[0] = angle  # the raw state: _run folds it afterwards when asked
     a, b = angle.copy(), bias.copy()
     q00, q01, q10, q11 = p00.copy(), p01.copy(), p10.copy(), p11.copy()
     for i in range(1, acc.shape[0]):
@@ -414,9 +503,13 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
         if outside.any():
             y = np.where(outside, np.remainder(y + half, full) - half, y)
         a = a + k0 * y
+        up, down = a >= half, a < -half
+        if up.any() or down.any():
+            a = np.where(up, a - full, np.where(down, a + full, a))
+            shift += np.where(up, 360.0, np.where(down, -360.0, 0.0))
         b = b + k1 * y
         q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
-        out_angle[i] = a
+        out_angle[i] = a + shift if output == _UNWRAPPED else a
         if keep_history:
             out_bias[i] = b
             out_gain[i] = k0
@@ -425,7 +518,8 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
 
 
 def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
-                 out_angle, out_bias, out_gain, angle, bias, p00, p01, p10, p11):  # fmt: skip
+                 out_angle, out_bias, out_gain, shift, angle, bias, p00, p01, p10, p11,
+                 *, output):  # fmt: skip
     """The loop signature of the fast paths around the scalar reference filter: for a few
     configurations over a short recording, faster than loading numba (SMALL_WORK)."""
     float32 = acc.dtype == np.float32
@@ -436,8 +530,12 @@ def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
     for c in range(q_angle.shape[0]):
         config = KalmanConfig(q_angle=float(q_angle[c]), q_bias=float(q_bias[c]),
                               r_measure=float(r_measure[c]))  # fmt: skip
-        angles, biases, gains, p = _scalar_filter(accs, rates, steps, config, f, wrap)
-        out_angle[:, c] = angles
+        angles, biases, gains, p, turn = _scalar_filter(accs, rates, steps, config, f, wrap)
+        if output == _UNWRAPPED:
+            out_angle[:, c] = np.array(angles, dtype=np.float64) + 360.0 * np.array(turn)
+        else:
+            out_angle[:, c] = angles
+        shift[c] = 360.0 * turn[-1]
         if out_bias.shape[0]:
             out_bias[1:, c] = biases[1:]
             out_gain[1:, c] = gains[1:]
@@ -445,7 +543,7 @@ def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
         p00[c], p01[c], p10[c], p11[c] = p
 
 
-_compiled_loops: dict[tuple[bool, bool], object] = {}
+_compiled_loops: dict[tuple[int, bool], object] = {}
 
 
 def numba_available() -> bool:
@@ -457,7 +555,7 @@ def numba_available() -> bool:
     return True
 
 
-def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool, work: int = 0):
+def _select_loop(backend: Backend, *, output: int, keep_history: bool, work: int = 0):
     if backend not in ("auto", "numba", "numpy", "python"):
         raise ConfigError(
             f"The Kalman backend must be auto, numba, numpy or python, not {backend!r}."
@@ -465,12 +563,12 @@ def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool, wor
     if backend == "python" or (
         backend == "auto" and work <= SMALL_WORK and "numba" not in sys.modules
     ):
-        return _python_loop, "python"
+        return partial(_python_loop, output=output), "python"
     if backend == "numpy" or (backend == "auto" and not numba_available()):
-        return _numpy_loop, "numpy"
+        return partial(_numpy_loop, output=output), "numpy"
     if not numba_available():
         raise ConfigError("The numba backend was asked for but numba is not installed.")
-    key = (wrap_output, keep_history)
+    key = (output, keep_history)
     if key not in _compiled_loops:
         import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
 
@@ -479,6 +577,6 @@ def _select_loop(backend: Backend, *, wrap_output: bool, keep_history: bool, wor
             inline = numba.njit(inline="always", cache=True, error_model="numpy")
             _inline_fold, _inline_wrap = inline(_fold_turn), inline(_short_way_round)
         _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(
-            _make_kalman_loop(wrap_output, keep_history)
+            _make_kalman_loop(output, keep_history)
         )
     return _compiled_loops[key], "numba"

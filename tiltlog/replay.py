@@ -28,6 +28,7 @@ from tiltlog.kalman import (
     board_acc_angle,
     board_dt,
     board_gyro_rate,
+    board_replica,
     kalman_filter,
 )
 from tiltlog.metrics.holds import Hold
@@ -426,14 +427,12 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
         replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
         for span in inputs.spans:
             lo, hi, device = span.lo, span.hi, span.device
-            acc, rate, dt = _board_inputs(inputs, span, precision)
-            if hi - lo < 2:
-                replayed[lo:hi] = acc
+            if hi == lo:
                 continue
+            acc, rate, dt = _board_inputs(inputs, span, precision)
             config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias,
                                   r_measure=device.r_measure)  # fmt: skip
-            result = kalman_filter(acc, rate, dt, config, precision=precision, unwrap_output=True)
-            replayed[lo:hi] = result.angle[0]
+            replayed[lo:hi] = board_replica(acc, rate, dt, config, precision=precision)
         diff = wrapped_difference(replayed, board)
         same = replayed == board
         matches.append(

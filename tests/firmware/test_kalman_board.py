@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import struct
+from fractions import Fraction
+from pathlib import Path
+
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
@@ -9,7 +13,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tests.firmware import streams
+from tests.helpers.realclients import run_micropython
 from tiltlog.firmware import kalman
+
+FIRMWARE = Path(__file__).resolve().parents[2] / "firmware"
 
 angles = st.floats(-179.9, 179.9)
 rates = st.floats(-500.0, 500.0)
@@ -18,10 +25,26 @@ steps = st.lists(st.tuples(angles, rates, dts), min_size=1, max_size=60)
 params = st.tuples(st.floats(1e-5, 1.0), st.floats(1e-5, 1.0), st.floats(1e-4, 10.0))
 
 
-def literal(first_angle, q, inputs):
+def fold_one_turn(angle):
+    """The board's fold of its state, transcribed from the docstring: one turn back into
+    [-180, 180) when the updated angle has left it."""
+    if angle >= 180.0:
+        return angle - 360.0
+    if angle < -180.0:
+        return angle + 360.0
+    return angle
+
+
+def literal(first_angle, q, inputs, fold=True):
     s = {"angle": first_angle, "bias": 0.0, "P": [[0.0, 0.0], [0.0, 0.0]]}
     s["q_angle"], s["q_bias"], s["r_measure"] = q
-    return [streams.literal_kalman_step(s, *step) for step in inputs], s
+    angles = []
+    for step in inputs:
+        streams.literal_kalman_step(s, *step)  # the library's lines and the innovation wrap
+        if fold:  # the fold touches only the angle, which nothing after it in the step reads
+            s["angle"] = fold_one_turn(s["angle"])
+        angles.append(s["angle"])
+    return angles, s
 
 
 @given(st.floats(-179.9, 179.9), params, steps)
@@ -92,3 +115,76 @@ def test_in_range_innovations_are_not_touched_by_the_wrap():
     k0 = p00 / (p00 + 0.03)
     assert kal.update(y, 0.0, 0.01) == k0 * y
     assert (y + 180.0) % 360.0 - 180.0 != y  # what an unconditional wrap would have used
+
+
+def wheel_inputs(n, rate_dps=180.0, dt=0.01):
+    """A wheel at 30 rpm (180 deg/s) seen as the board sees it: the accelerometer angle in
+    [-180, 180) with a little deterministic noise, the gyro rate with a 0.3 deg/s offset.
+    Integer arithmetic, then one division and one sum: correctly rounded on every interpreter."""
+    steps = []
+    for i in range(1, n + 1):
+        tenths = (i * round(rate_dps * dt * 10) + 1800 - 1700) % 3600 - 1800  # starts at -170
+        steps.append((tenths / 10.0 + ((i * 7919) % 13 - 6) * 0.01, rate_dps + 0.3, dt))
+    return steps
+
+
+def test_the_state_stays_within_one_turn_on_a_long_rotation():
+    # Ten minutes of a 30 rpm wheel: the state the library would keep grows to ~108,000 deg.
+    inputs = wheel_inputs(60_000)
+    kal = kalman.Kalman()
+    kal.reset(-170.0)
+    folded = [kal.update(*step) for step in inputs]
+    unfolded, _ = literal(-170.0, (0.001, 0.003, 0.03), inputs, fold=False)
+    assert all(-180.0 <= a < 180.0 for a in folded)
+    assert unfolded[-1] > 100_000.0  # the wheel really turned ~300 times
+    # Same filter otherwise: the two differ by whole turns, to float64 rounding at 1e5 deg.
+    turns = np.round((np.array(unfolded) - np.array(folded)) / 360.0)
+    assert turns[-1] == pytest.approx(unfolded[-1] / 360.0, abs=1)
+    assert np.abs(np.array(unfolded) - np.array(folded) - 360.0 * turns).max() < 1e-9
+    assert set(np.diff(turns)) == {0.0, 1.0}  # one turn at a time, forwards
+
+
+def test_the_fold_is_exact_and_only_runs_out_of_range():
+    kal = kalman.Kalman()
+    kal.reset(179.5)
+    p00 = 0.01 * 0.001  # after one predict from P = 0 (dt = 0.01, Q_angle = 0.001)
+    k0 = p00 / (p00 + 0.03)
+    predicted = 179.5 + 0.01 * 90.0
+    y = (-179.7 - predicted + 180.0) % 360.0 - 180.0  # a measurement just past +180
+    unfolded = predicted + k0 * y
+    assert unfolded >= 180.0
+    assert kal.update(-179.7, 90.0, 0.01) == unfolded - 360.0  # exactly one turn back
+    assert Fraction(unfolded - 360.0) == Fraction(unfolded) - 360  # rounding nothing
+    kal.reset(179.5)
+    inside = kal.update(179.6, 0.0, 0.01)  # stays below 180: the state is not touched
+    assert inside == 179.5 + k0 * (179.6 - 179.5)
+    kal.reset(-180.0)  # -180 is in range, +180 is not
+    assert kal.update(-180.0, 0.0, 0.01) == -180.0
+
+
+def test_micropython_runs_the_fold_as_cpython_does():
+    # The wasm MicroPython build has 64-bit floats like CPython: the same operations in the
+    # same order give the same bits, through many folds.
+    n = 3000
+    driver = f"""
+import struct, kalman
+inputs = []
+for i in range(1, {n} + 1):
+    tenths = (i * 18 + 1800 - 1700) % 3600 - 1800
+    inputs.append((tenths / 10.0 + ((i * 7919) % 13 - 6) * 0.01, 180.3, 0.01))
+k = kalman.Kalman()
+k.reset(-170.0)
+out = bytearray()
+for a, r, d in inputs:
+    out += struct.pack("<d", k.update(a, r, d))
+with open("/out.bin", "wb") as f:
+    f.write(out)
+"""
+    result = run_micropython([FIRMWARE / "kalman.py"], driver)
+    board = struct.unpack(f"<{n}d", result.out_bytes)
+    inputs = wheel_inputs(n)
+    kal = kalman.Kalman()
+    kal.reset(-170.0)
+    assert list(board) == [kal.update(*step) for step in inputs]
+    assert min(board) < -179.0 and max(board) > 179.0  # 15 turns: it folded every 2 s
+    assert all(-180.0 <= a < 180.0 for a in board)
