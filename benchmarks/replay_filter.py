@@ -6,8 +6,8 @@ The workload is the study's long experiment (2 min at 100 Hz, jittery device dt)
 1 and with 100 configurations. Every path runs the same model in the same process: the numba
 loop, the numpy fallback (vectorised over configurations), and kalman_reference, the plain
 scalar Python loop, as the baseline. "f64" writes the wrapped float64 angle (the default),
-"out=" the same into a reused buffer, "unwrap" the continuous angle, "f32 board" the float32
-state exactly as the board computes it. The fast paths are timed as best of R after a warm-up (so
+"out=" the same into a reused buffer, "unwrap" the continuous angle, "f32 unwrap" the float32
+filter (the board's arithmetic, tiltlog.kalman) with its continuous angle in float64. The fast paths are timed as best of R after a warm-up (so
 numba's compile or cache load is reported apart), the full call including the output array.
 Target: ≤ 2 ns per sample-configuration at 100 configurations.
 """
@@ -72,9 +72,9 @@ def main() -> None:
         ("numba f64", "numba", "float64", False, False),
         ("numba f64 out=", "numba", "float64", False, True),
         ("numba f64 unwrap", "numba", "float64", True, False),
-        ("numba f32 board", "numba", "float32", True, False),
+        ("numba f32 unwrap", "numba", "float32", True, False),
         ("numpy f64", "numpy", "float64", False, False),
-        ("numpy f32 board", "numpy", "float32", True, False),
+        ("numpy f32 unwrap", "numpy", "float32", True, False),
     ]
     for count in (1, 100):
         configs = sweep_configs(count)
@@ -84,8 +84,7 @@ def main() -> None:
         for label, backend, precision, unwrap, reuse in paths:
             if backend not in backends:
                 continue
-            dtype = np.float32 if precision == "float32" and unwrap else np.float64
-            buffer = np.empty((n, count), dtype=dtype) if reuse else None
+            buffer = np.empty((n, count)) if reuse else None  # every output is float64
 
             def run(b=backend, p=precision, u=unwrap, c=configs, o=buffer):
                 kalman_filter(acc, rate, dt, c, backend=b, precision=p, unwrap_output=u, out=o)
