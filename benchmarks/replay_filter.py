@@ -7,8 +7,9 @@ The workload is the study's long experiment (2 min at 100 Hz, jittery device dt)
 loop, the numpy fallback (vectorised over configurations), and kalman_reference, the plain
 scalar Python loop, as the baseline. "f64" writes the wrapped float64 angle (the default),
 "out=" the same into a reused buffer, "unwrap" the continuous angle, "f32 unwrap" the float32
-filter (the board's arithmetic, tiltlog.kalman) with its continuous angle in float64. The fast paths are timed as best of R after a warm-up (so
-numba's compile or cache load is reported apart), the full call including the output array.
+filter (the board's arithmetic, tiltlog.kalman) with its continuous angle in float64. The fast
+paths are timed as best of R after a warm-up (so numba's compile or cache load is reported
+apart), the full call including the output array.
 Target: ≤ 2 ns per sample-configuration at 100 configurations.
 """
 
