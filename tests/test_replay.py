@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -57,7 +58,11 @@ def test_every_configuration_of_a_sweep_is_scored_as_if_it_ran_alone(recordings)
     assert len(starts) == 5  # each its own window (q_bias 1e-5: the whole file, with a warning)
     slow = [label for label in sweep.labels if "qb=1e-05" in label]
     assert {sweep.noise_from_s[label] for label in slow} == {0.0}
-    assert any("too short to leave out the start-up" in w and slow[0] in w for w in sweep.warnings)
+    warning = next(w for w in sweep.warnings if "too short to leave out the start-up" in w)
+    assert slow[0] in warning
+    # their start-up outlasts the file (43 s and more against 15 s): the advice says so
+    needed = float(re.search(r"Record at least (\d+) s", warning).group(1))
+    assert needed >= 2 * inputs.t[-1]
     for label, config in zip(sweep.labels, grid):
         single = replay_recording(inputs, ReplayOptions(configs=(config,)))
         assert single.metrics["noise"]["kalman"] == sweep.metrics["noise"][label]

@@ -334,7 +334,8 @@ def noise_windows(
         config = kalman.get(name)
         mask = board if config is None else settled_mask(inputs.dt, starts, [config] * len(starts))
         if np.count_nonzero(mask) < len(t) / 2:  # too short to leave the start-up out
-            unsettled.append((name, float(np.sum(inputs.dt[: int(np.argmax(mask))]))))
+            first = int(np.argmax(mask)) if mask.any() else len(t)  # none: all of it
+            unsettled.append((name, float(np.sum(inputs.dt[:first]))))
             mask = np.ones(len(t), dtype=bool)
         windows[name] = mask
     text = "each after its own filter's start-up" + (" in each boot" if len(starts) > 1 else "")
