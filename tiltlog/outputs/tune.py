@@ -510,13 +510,7 @@ def _refine(
     from scipy.optimize import minimize
 
     ranked = sorted((c for c in pool if scorer.merit(c) < 1e9), key=scorer.merit)
-    seeds: list[Candidate] = []
-    for candidate in ranked:
-        x = np.array(_ratios(candidate.config))
-        if all(np.max(np.abs(x - np.array(_ratios(s.config)))) > 0.25 for s in seeds):
-            seeds.append(candidate)
-        if len(seeds) == REFINE_SEEDS:
-            break
+    seeds = _distinct(tuple(ranked), REFINE_SEEDS, apart_decades=0.25)
     if not seeds:
         return []
     ratios = np.array([_ratios(c) for c in grid])
@@ -646,13 +640,15 @@ def format_tune(result: TuneResult, *, top: int = 10) -> str:
     return "\n".join(lines)
 
 
-def _distinct(candidates: tuple[Candidate, ...], count: int) -> list[Candidate]:
+def _distinct(
+    candidates: tuple[Candidate, ...], count: int, *, apart_decades: float = 0.02
+) -> list[Candidate]:
     """The first count candidates whose filters differ: Q_angle/R or Q_bias/R by more than
-    5 % (0.02 in log10) from every one listed before."""
+    ``apart_decades`` in log10 (0.02: 5 %) from every one listed before."""
     listed: list[Candidate] = []
     for c in candidates:
         x = np.array(_ratios(c.config))
-        if all(np.max(np.abs(x - np.array(_ratios(o.config)))) > 0.02 for o in listed):
+        if all(np.max(np.abs(x - np.array(_ratios(o.config)))) > apart_decades for o in listed):
             listed.append(c)
             if len(listed) == count:
                 break
