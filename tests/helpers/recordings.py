@@ -39,6 +39,23 @@ def record_bytes(path, data: bytes, *, chunk: int = 997, session=None):
     return decoder.stats
 
 
+def record_with_markers(path, data: bytes, markers, *, session=None) -> None:
+    """Records frame by frame (64-byte reads), setting each (after_sample, label, angle) marker
+    right after that sample arrived, as a key press while recording would."""
+    decoder = StreamDecoder()
+    pending = list(markers)
+    with RecordingWriter(path, session or Session(experiment="angles")) as w:
+        host = HOST_T0
+        for i in range(0, len(data), 64):
+            w.handle(decoder.feed(data[i : i + 64]), host)
+            host += 1_000_000
+            while pending and w.samples_written > pending[0][0]:
+                _, label, angle = pending.pop(0)
+                w.marker(label, angle, host)
+        w.handle(decoder.finish(), host)
+        w.close(decoder.stats)
+
+
 class TeeDevice:
     """A SimulatedDevice that also keeps every byte it handed to the pty, and each boot's
     firmware (a reset replaces it), so a test knows what was sent."""

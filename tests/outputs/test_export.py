@@ -4,17 +4,15 @@ a file R's plain read.csv() reads with the right names and classes (real Rscript
 from __future__ import annotations
 
 import json
-import re
 import struct
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from tests.helpers.realclients import check_csv_in_r, rscript
-from tests.helpers.recordings import HOST_T0, record_bytes
+from tests.helpers.realclients import check_csv_in_r
+from tests.helpers.recordings import record_bytes, record_with_markers
 from tests.helpers.streams import board_stream
 from tiltlog.errors import ExportError, OutputError, RecordingError
 from tiltlog.firmware import binary_protocol as bp
@@ -22,9 +20,6 @@ from tiltlog.outputs.csv_writer import write_series_csv
 from tiltlog.outputs.export import ExportOptions, build_table, export_csv
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
-from tiltlog.recording.session import Session
-from tiltlog.recording.writer import RecordingWriter
-from tiltlog.wire.decoder import StreamDecoder
 
 ROOT = Path(__file__).resolve().parents[2]
 CHECK_R = ROOT / "tests" / "r" / "check_csv.R"
@@ -40,27 +35,11 @@ NUMERIC = (
 INTEGER = "raw_ax raw_ay raw_az raw_temp raw_gx raw_gy raw_gz t_us seq boot".split()
 
 
-def _record_with_markers(path: Path, data: bytes, markers=MARKERS) -> None:
-    """Records frame by frame, setting each marker right after its sample arrived."""
-    decoder = StreamDecoder()
-    pending = list(markers)
-    with RecordingWriter(path, Session(experiment="angles")) as w:
-        host = HOST_T0
-        for i in range(0, len(data), 64):
-            w.handle(decoder.feed(data[i : i + 64]), host)
-            host += 1_000_000
-            while pending and w.samples_written > pending[0][0]:
-                _, label, angle = pending.pop(0)
-                w.marker(label, angle, host)
-        w.handle(decoder.finish(), host)
-        w.close(decoder.stats)
-
-
 @pytest.fixture
 def recording(tmp_path):
     data, sent = board_stream(N, truth=True)
     path = tmp_path / "trial.mcap"
-    _record_with_markers(path, data)
+    record_with_markers(path, data, MARKERS)
     return path, sent
 
 
@@ -192,23 +171,6 @@ def test_r_check_fails_on_a_wrong_expectation(recording, tmp_path):
     spec = [(n, "numeric", 0) for n in result.columns]  # seq and boot are integer, not numeric
     with pytest.raises(AssertionError, match="seq is integer, not numeric"):
         check_csv_in_r(out, spec, N)
-
-
-def test_the_r_snippet_in_docs_export_md_runs(recording, tmp_path):
-    path, _ = recording
-    export_csv(path, tmp_path / "trial.csv")
-    doc = (ROOT / "docs" / "export.md").read_text(encoding="utf-8")
-    snippets = re.findall(r"```r\n(.*?)```", doc, flags=re.S)
-    assert len(snippets) == 1, "docs/export.md should hold one ```r snippet"
-    assert 'read.csv("trial.csv")' in snippets[0]
-    script = tmp_path / "snippet.R"
-    script.write_text(snippets[0], encoding="utf-8")
-    done = subprocess.run(
-        [rscript(), str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == 0, done.stderr
-    assert "hold 30" in done.stdout and "hold 45" in done.stdout
-    assert re.search(r"\b30\s+30\.0", done.stdout)  # the hold at 30°: mean board angle ≈ 30.0
 
 
 def test_write_series_csv_keeps_nan_inf_text_and_digits_for_r(tmp_path):

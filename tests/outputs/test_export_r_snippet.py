@@ -13,12 +13,10 @@ import pandas as pd
 import pytest
 
 from tests.helpers.realclients import rscript
-from tests.helpers.recordings import HOST_T0, record_bytes
+from tests.helpers.recordings import record_bytes, record_with_markers
 from tests.helpers.streams import board_stream
 from tiltlog.outputs.export import ExportOptions, export_csv
 from tiltlog.recording.session import Session
-from tiltlog.recording.writer import RecordingWriter
-from tiltlog.wire.decoder import StreamDecoder
 
 ROOT = Path(__file__).resolve().parents[2]
 N = 400  # 4 s at 100 Hz
@@ -88,18 +86,7 @@ def test_the_snippet_runs_on_all_na_marker_columns(hardware_csv, tmp_path):
 def test_the_snippet_runs_on_a_csv_with_markers(tmp_path):
     data, _ = board_stream(N, truth=True)  # rests at 30°
     path = tmp_path / "trial.mcap"
-    decoder = StreamDecoder()
-    marks = [(99, "hold 30", 30.0), (199, "jolt", None)]
-    with RecordingWriter(path, Session(experiment="angles")) as w:
-        host = HOST_T0
-        for i in range(0, len(data), 64):
-            w.handle(decoder.feed(data[i : i + 64]), host)
-            host += 1_000_000
-            while marks and w.samples_written > marks[0][0]:
-                _, label, angle = marks.pop(0)
-                w.marker(label, angle, host)
-        w.handle(decoder.finish(), host)
-        w.close(decoder.stats)
+    record_with_markers(path, data, [(99, "hold 30", 30.0), (199, "jolt", None)])
     export_csv(path, tmp_path / "trial.csv")
     out = _run_snippet(tmp_path)
     np.testing.assert_allclose(_sds(out), _expected_sds(tmp_path / "trial.csv"), rtol=1e-6)
