@@ -325,10 +325,7 @@ def noise_windows(
             )
         return {name: mask for name in estimates}, f"from {from_s:g} s (--from)", []
     starts = [s.lo for s in inputs.spans]
-    board = settled_mask(inputs.dt, starts, [
-        KalmanConfig(q_angle=s.device.q_angle, q_bias=s.device.q_bias, r_measure=s.device.r_measure)
-        for s in inputs.spans
-    ])  # fmt: skip
+    board = settled_mask(inputs.dt, starts, [board_config(s.device) for s in inputs.spans])
     windows, unsettled = {}, []
     for name in estimates:
         config = kalman.get(name)
@@ -409,6 +406,11 @@ def _kalman_name(config: KalmanConfig, count: int) -> str:
     return "kalman" if count == 1 else f"kalman[{config_label(config)}]"
 
 
+def board_config(device: DeviceInfo) -> KalmanConfig:
+    """The board's own filter parameters, as its HELLO reported them."""
+    return KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias, r_measure=device.r_measure)
+
+
 def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
     """The board's own filter re-run from each boot's HELLO parameters, in both precisions.
 
@@ -427,12 +429,11 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
     for precision in ("float32", "float64"):
         replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
         for span in inputs.spans:
-            lo, hi, device = span.lo, span.hi, span.device
+            lo, hi = span.lo, span.hi
             if hi == lo:
                 continue
             acc, rate, dt = _board_inputs(inputs, span, precision)
-            config = KalmanConfig(q_angle=device.q_angle, q_bias=device.q_bias,
-                                  r_measure=device.r_measure)  # fmt: skip
+            config = board_config(span.device)
             replayed[lo:hi] = board_replica(acc, rate, dt, config, precision=precision)
         diff = wrapped_difference(replayed, board)
         same = replayed == board

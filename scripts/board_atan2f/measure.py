@@ -39,9 +39,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
 from tiltlog.estimation.angles import wrapped_difference  # noqa: E402
-from tiltlog.kalman import KalmanConfig, board_acc_angle, board_replica, kalman_filter  # noqa: E402
+from tiltlog.kalman import board_acc_angle, board_replica, kalman_filter  # noqa: E402
 from tiltlog.recording.reader import open_recording  # noqa: E402
-from tiltlog.replay import _board_inputs, prepare  # noqa: E402
+from tiltlog.replay import _board_inputs, board_config, prepare  # noqa: E402
 
 SOURCES = ("board_atan2.c", "atan2f.c", "atanf.c")
 HOSTS = ("board_acc_angle (numpy float32)", "--float32 (float64, rounded)")
@@ -104,7 +104,7 @@ def filter_effect(library: ctypes.CDLL, path: Path) -> None:
     rp2040, replica, f32, f64 = (np.empty(len(inputs.t), np.float32) for _ in range(4))
     for span in inputs.spans:
         lo, hi, d = span.lo, span.hi, span.device
-        config = KalmanConfig(q_angle=d.q_angle, q_bias=d.q_bias, r_measure=d.r_measure)
+        config = board_config(d)
         host_acc, rate, dt = _board_inputs(inputs, span, "float32")
         num = np.ascontiguousarray(inputs.raw[lo:hi, d.acc_num_axis], dtype=np.int16)
         den = np.ascontiguousarray(inputs.raw[lo:hi, d.acc_den_axis], dtype=np.int16)
