@@ -9,13 +9,23 @@ the SAMPLE frames they wrote.
 
 from __future__ import annotations
 
+import json
+import os
+import threading
 import time
+import tty
 
 import numpy as np
+import pytest
+from mcap.reader import make_reader
 
 from tests.helpers.recordings import assert_judged_complete, recorded_frames, served
+from tests.helpers.streams import HELLO, raw_for
+from tiltlog.errors import BoardError, NotATiltlogBoard
+from tiltlog.firmware import binary_protocol as bp
 from tiltlog.record import RecordOptions, record_session
 from tiltlog.recording import layout
+from tiltlog.recording.live import render_status
 from tiltlog.recording.reader import open_recording
 
 
@@ -100,3 +110,167 @@ def test_a_pulled_cable_keeps_every_sample_received(tmp_path):
     # the pty when the cable went are lost with it, as on a real USB unplug.)
     assert len(got) > 1500 and np.array_equal(got, sent[: len(got)])
     assert_judged_complete(path, len(got))
+
+
+# ---- a device whose text would drive the user's terminal ----
+
+# Erase the screen, retitle the window (OSC, ended by ST: a BEL would make the decoder drop the
+# line as binary), a C1 CSI, a backspace and a tab: all of it valid UTF-8 text on the wire.
+ESCAPES = "\x1b[2J\x1b]0;pwned\x1b\\ \x9b31mred\x08\tend"
+ESCAPES_SHOWN = "\\x1b[2J\\x1b]0;pwned\\x1b\\ \\x9b31mred\\x08\\tend"
+
+
+def _raw_controls(text: str) -> list[str]:
+    """The control characters (C0 but line breaks, DEL, C1) in text shown to the user."""
+    return [ch for ch in text if (ord(ch) < 0x20 and ch != "\n") or 0x7F <= ord(ch) <= 0x9F]
+
+
+class PtyDevice(threading.Thread):
+    """A device node (pty) served by a thread: `greeting` at once, then each command frame the
+    recorder sends answered by `answer(device, type, seq, payload)` (bytes to send, or None);
+    while `streaming`, 10 SAMPLE frames (100 Hz of device time) every 0.1 s of wall time,
+    with `during(encoder)` sent after the first ones."""
+
+    def __init__(self, greeting: bytes, answer, during=None) -> None:
+        super().__init__(daemon=True)
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self.encoder = bp.Encoder()
+        self.streaming = False
+        self._answer = answer
+        self._during = during
+        self._sent_samples = 0
+        self._done = threading.Event()
+        os.write(self.master, greeting)
+
+    def run(self) -> None:
+        import select
+
+        reader = bp.FrameReader()
+        next_batch = 0.0
+        while not self._done.is_set():
+            if select.select([self.master], [], [], 0.01)[0]:
+                try:
+                    data = os.read(self.master, 4096)
+                except OSError:
+                    return
+                for ftype, seq, payload in reader.feed(data):
+                    reply = self._answer(self, ftype, seq, payload)
+                    if reply:
+                        os.write(self.master, reply)
+            if self.streaming and time.monotonic() >= next_batch:
+                os.write(self.master, self._samples(10))
+                next_batch = time.monotonic() + 0.1
+
+    def _samples(self, n: int) -> bytes:
+        out = bytearray()
+        for _ in range(n):
+            k = self._sent_samples
+            out += self.encoder.sample(1000 + k * 10_000, raw_for(30.0, k=k), 30.0)
+            self._sent_samples += 1
+            if k == 2 and self._during is not None:
+                out += self._during(self.encoder)
+        return bytes(out)
+
+    def __enter__(self) -> PtyDevice:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self.join(2)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def _a_board(start_reply=None):
+    """A tiltlog board's answers: HELLO for GET_INFO, an ACK for every command; START starts the
+    stream, or gets start_reply(device, seq) instead."""
+
+    def answer(device: PtyDevice, ftype: int, seq: int, _payload: bytes) -> bytes | None:
+        enc = device.encoder
+        if ftype == bp.CMD_GET_INFO:
+            return bytes(enc.hello(HELLO)) + bytes(enc.ack(ftype, seq))
+        if ftype == bp.CMD_START and start_reply is not None:
+            return start_reply(device, seq)
+        device.streaming = device.streaming or ftype == bp.CMD_START
+        device.streaming = device.streaming and ftype != bp.CMD_STOP
+        return bytes(enc.ack(ftype, seq))
+
+    return answer
+
+
+def test_a_device_printing_escape_sequences_is_quoted_with_them_escaped(tmp_path):
+    """Not the tiltlog protocol, only text meant for a terminal: the "not a tiltlog board"
+    sentence quotes it with every control character escaped, none raw."""
+    line = (ESCAPES + "\r\n").encode()
+    path = tmp_path / "r.mcap"
+    with PtyDevice(line, lambda _device, *_frame: line) as device:
+        with pytest.raises(NotATiltlogBoard) as caught:
+            record_session(RecordOptions(port=device.path, output=path))
+    message = str(caught.value)
+    assert _raw_controls(message) == []
+    assert f"only text ({ESCAPES_SHOWN} | {ESCAPES_SHOWN} | " in message
+    assert message.endswith(f"tiltlog firmware install --port {device.path}.")
+    assert not path.exists()
+
+
+def test_a_refusal_quotes_the_boards_message_with_its_escapes_shown(tmp_path):
+    def refuse(device: PtyDevice, seq: int) -> bytes:
+        return bytes(device.encoder.error(bp.CMD_START, seq, 1, ESCAPES))
+
+    path = tmp_path / "r.mcap"
+    with PtyDevice(b"", _a_board(start_reply=refuse)) as device:
+        with pytest.raises(BoardError) as caught:
+            record_session(RecordOptions(port=device.path, output=path, duration_s=1.0))
+    message = str(caught.value)
+    assert _raw_controls(message) == []
+    assert message == f"The board refused to start streaming: {ESCAPES_SHOWN}."
+
+
+class Screen:
+    """The live display's place in record_session: keeps every panel it was given, as text."""
+
+    def __init__(self) -> None:
+        self.panels: list[str] = []
+
+    def __enter__(self) -> Screen:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def update(self, state) -> None:
+        self.panels.append(render_status(state))
+
+
+def test_device_escapes_are_shown_escaped_live_and_kept_verbatim_in_the_log(tmp_path):
+    """A board whose REPL text and LOG frame hold escape sequences: the live panel's board line
+    shows them escaped, and /log keeps exactly what the board sent."""
+    repl = "ok " + ESCAPES
+    board_log = "\x1b]0;pwned\x07\x1b[2J board says \x9b1m hi"  # a LOG frame may hold a BEL
+
+    def during(encoder: bp.Encoder) -> bytes:
+        return (repl + "\r\n").encode() + bytes(encoder.log(bp.LOG_WARNING, board_log))
+
+    path = tmp_path / "escapes.mcap"
+    screen = Screen()
+    with PtyDevice(b"", _a_board(), during=during) as device:
+        result = record_session(
+            RecordOptions(port=device.path, output=path, duration_s=1.0), display=screen
+        )
+    assert result.samples > 0 and result.stop_reason == "the duration"
+    assert (result.frames_lost, result.crc_errors, result.resets) == (0, 0, 0)
+    assert screen.panels and all(_raw_controls(panel) == [] for panel in screen.panels)
+    boards = {ln for panel in screen.panels for ln in panel.splitlines() if ln.startswith("board")}
+    assert boards == {"board     ok " + ESCAPES_SHOWN}
+
+    with path.open("rb") as f:
+        logs = [
+            json.loads(m.data)
+            for _, _, m in make_reader(f).iter_messages(topics=[layout.LOG.topic])
+        ]
+    said = {(m["name"], m["message"]) for m in logs}
+    assert ("repl", repl) in said  # verbatim: ESC, the C1 CSI, backspace and tab included
+    assert ("board", board_log) in said

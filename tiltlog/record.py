@@ -29,12 +29,14 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording import layout
 from tiltlog.recording.ports import open_port
 from tiltlog.recording.session import Session, default_output_path, utc_now_iso
+from tiltlog.recording.terminal_text import for_terminal
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.commands import CommandEncoder
 from tiltlog.wire.decoder import StreamDecoder
 from tiltlog.wire.device_info import DeviceInfo
 from tiltlog.wire.records import Ack, Error, Hello, Reset, TextLine
 
+DEVICE_TEXT_CHARS = 200  # the most of what the device printed that an error message quotes
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
 READ_CHUNK = 65536
@@ -248,7 +250,8 @@ class _Link:
             if isinstance(reply, Ack):
                 return
             if isinstance(reply, Error):
-                raise BoardError(f"The board refused to {what}: {reply.message}.")
+                message = for_terminal(reply.message, DEVICE_TEXT_CHARS)
+                raise BoardError(f"The board refused to {what}: {message}.")
         raise BoardError(
             f"The board did not answer the request to {what} within {timeout:g} s; "
             "check the cable and try again."
@@ -270,7 +273,10 @@ class _Link:
 
 def _not_a_board_message(port: str, text: list[str]) -> str:
     if text:
-        shown = " | ".join(t.strip() for t in text[:3] if t.strip())[:200]
+        # Quoted with its control characters escaped: a device's ESC [2J must not clear the
+        # user's screen through our message.
+        quoted = " | ".join(t.strip() for t in text[:3] if t.strip())
+        shown = for_terminal(quoted, DEVICE_TEXT_CHARS)
         return (
             f"The device on {port} sent no tiltlog HELLO within {HELLO_TIMEOUT_S:g} s, only "
             f"text ({shown}); it is probably running the MicroPython REPL without the tiltlog "

@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from tests.helpers.recordings import assert_judged_complete, served
 from tiltlog.record import LiveState, RecordOptions, record_session
 from tiltlog.recording import layout
-from tiltlog.recording.live import KeyReader, render_status
+from tiltlog.recording.live import KeyReader, LiveDisplay, render_status
 
 
 def test_render_status_shows_what_the_loop_knows():
@@ -53,6 +53,39 @@ def test_render_status_before_any_sample():
     text = render_status(LiveState(path=Path("r.mcap"), port="sim://static"))
     assert "angle     acc —   board Kalman —" in text
     assert "(0 B)" in text and "lost 0 (0.00 %)" in text and "typing" not in text
+
+
+# What a device could print to drive the terminal: erase the screen, retitle the window (OSC,
+# ST-terminated), a C1 CSI, DEL, a backspace and a tab.
+DEVICE_ESCAPES = "\x1b[2J\x1b]0;pwned\x1b\\ \x9b31mred\x7f\x08\tend"
+SHOWN_ESCAPES = "\\x1b[2J\\x1b]0;pwned\\x1b\\ \\x9b31mred\\x7f\\x08\\tend"
+
+
+def _raw_controls(text: str) -> list[str]:
+    """The control characters (C0 but the panel's own line breaks, DEL, C1) in text."""
+    return [ch for ch in text if (ord(ch) < 0x20 and ch != "\n") or 0x7F <= ord(ch) <= 0x9F]
+
+
+def test_the_board_line_shows_control_characters_escaped():
+    state = LiveState(path=Path("r.mcap"), port="/dev/ttyACM0", last_text=DEVICE_ESCAPES)
+    text = render_status(state)
+    assert _raw_controls(text) == []
+    assert f"board     {SHOWN_ESCAPES}" in text.splitlines()
+
+
+def test_a_long_board_line_is_cut_to_the_panel():
+    state = LiveState(path=Path("r.mcap"), port="p", last_text="\x1b[1m" + "y" * 500)
+    (board,) = [line for line in render_status(state).splitlines() if line.startswith("board")]
+    assert board == "board     \\x1b[1m" + "y" * (70 - 7 - 1) + "…"
+
+
+def test_the_rich_panel_writes_no_device_control_character(capsys):
+    state = LiveState(path=Path("r.mcap"), port="/dev/ttyACM0", last_text=DEVICE_ESCAPES)
+    with LiveDisplay() as display:
+        display.update(state)
+    err = capsys.readouterr().err
+    assert _raw_controls(err) == []
+    assert "\\x1b]0;pwned" in err
 
 
 def test_key_reader_marks_and_reference_angles():

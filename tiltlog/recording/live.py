@@ -11,6 +11,10 @@ import os
 import select
 import sys
 
+from tiltlog.recording.terminal_text import for_terminal
+
+BOARD_LINE_CHARS = 70  # the board's last text line, as much as fits beside its label
+
 
 def _human_bytes(n: int) -> str:
     for unit in ("B", "kB", "MB", "GB"):
@@ -39,7 +43,8 @@ def render_status(state) -> str:
         + (f"   typing: {state.typed}°" if state.typed else ""),
     ]
     if state.last_text:
-        lines.append(f"board     {state.last_text[:70]}")
+        # What the board printed, control characters escaped: it must not drive the terminal.
+        lines.append(f"board     {for_terminal(state.last_text, BOARD_LINE_CHARS)}")
     lines.append("Ctrl-C stops and finishes the file.")
     return "\n".join(lines)
 
