@@ -41,6 +41,13 @@ def test_describe_ports_marks_rp2040_boards(attached):
     assert lines[3].startswith("* = RP2040 board") and "--port auto" in lines[3]
 
 
+def test_a_usb_description_is_device_text_shown_escaped(attached):
+    attached(port("/dev/ttyACM3", 0x2E8A, 0x0005, "Pico\x1b[2J\x1b]0;owned\x07"))
+    line = describe_ports().splitlines()[0]
+    assert "\x1b" not in line and "\x07" not in line
+    assert line.endswith("Pico\\x1b[2J\\x1b]0;owned\\x07")
+
+
 def test_describe_ports_without_any(attached):
     attached()
     assert describe_ports() == "No serial ports found. (Without a board, try --port sim://static.)"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 
 from tiltlog.errors import PortError
+from tiltlog.recording.terminal_text import for_terminal
 
 RP2040_USB_VID = 0x2E8A  # Raspberry Pi: RP2040 boards running MicroPython
 SIM_HANDLER_PACKAGE = "tiltlog.sim.urlhandler"
@@ -98,6 +99,7 @@ def describe_ports() -> str:
     for p in sorted(ports, key=lambda p: p.device):
         mark = "*" if p.vid == RP2040_USB_VID else " "
         ids = f"{p.vid:04x}:{p.pid:04x}" if p.vid is not None else "----:----"
-        lines.append(f"{mark} {p.device:<20} {ids}  {p.description}")
+        # the description is the device's own USB string: device text, shown escaped
+        lines.append(f"{mark} {p.device:<20} {ids}  {for_terminal(p.description, 60)}")
     lines.append("* = RP2040 board (USB vendor id 0x2E8A): use it with --port auto")
     return "\n".join(lines)
