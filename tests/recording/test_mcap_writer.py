@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from tests.helpers.realclients import check_mcap
-from tiltlog.recording.mcap_writer import McapWriter
+from tiltlog.recording.mcap_writer import METADATA_CRC_KEY, McapWriter, metadata_crc
 
 SCHEMA = json.dumps(
     {"type": "object", "properties": {"i": {"type": "integer"}}, "required": ["i"]}
@@ -50,7 +50,10 @@ def test_indexed_python_reader_sees_every_message_in_order():
         (50, 55, 7),
         (100, 105, 7),
     ]
-    assert [(m.name, m.metadata) for m in reader.iter_metadata()] == [("session", {"trial": "1"})]
+    crc = {METADATA_CRC_KEY: metadata_crc("session", {"trial": "1"})}
+    assert [(m.name, m.metadata) for m in reader.iter_metadata()] == [
+        ("session", {"trial": "1", **crc})
+    ]
 
 
 def test_crcs_validate_in_a_streaming_read():

@@ -88,7 +88,8 @@ def test_a_file_killed_before_close_keeps_every_flushed_sample(tmp_path):
     w.handle(decoder.feed(data[:half]), HOST_T0)
     w.flush()
     flushed = w.samples_written
-    w.handle(decoder.feed(data[half:]), HOST_T0 + 1)  # never flushed: lost in a crash
+    # half a second more, never flushed (chunks close each device second): lost in a crash
+    w.handle(decoder.feed(data[half : half + 50 * bp.SAMPLE_FRAME_SIZE]), HOST_T0 + 1)
     w._file.flush()  # what the OS may have written anyway, cut mid-chunk below
     size = path.stat().st_size
     with path.open("r+b") as f:
@@ -124,7 +125,7 @@ def test_foreign_and_broken_files_get_one_sentence(tmp_path):
         ch = w.add_channel("/camera", "json", w.add_schema("x", "jsonschema", b"{}"))
         w.add_message(ch, 1, b"{}", 1)
     rec = open_recording(foreign)
-    with pytest.raises(RecordingError, match="no samples"):
+    with pytest.raises(RecordingError, match="not a tiltlog recording"):
         rec.load_samples()
     with pytest.raises(RecordingError, match="no tiltlog.device"):
         rec.require_device()

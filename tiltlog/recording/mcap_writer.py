@@ -43,6 +43,29 @@ _MESSAGE_HEAD_SIZE = _MESSAGE_HEAD.size  # 31
 _MESSAGE_FIXED = 22  # channel id + sequence + log time + publish time
 
 
+# Every Metadata record this writer writes carries a CRC-32 of its name and its other entries
+# under this key (8 hex digits): MCAP itself checks the bytes of chunks, not of metadata, and a
+# flipped byte in a board's calibration would change every converted sample silently. Readers
+# check and drop it (tiltlog.recording.mcap_scan); other readers show it as one more key.
+METADATA_CRC_KEY = "tiltlog_crc32"
+
+
+def metadata_crc(name: str, mapping: dict[str, str]) -> str:
+    """The CRC entry of a metadata record: over its name and its serialised entries, the CRC
+    entry itself excluded."""
+    entries = {k: v for k, v in mapping.items() if k != METADATA_CRC_KEY}
+    return f"{zlib.crc32(_string(name) + _string_map(entries)):08x}"
+
+
+def metadata_crc_matches(name: str, mapping: dict[str, str], *, required: bool) -> bool:
+    """True when the record's CRC entry matches it. A record without one passes unless
+    ``required`` (its file's other records have one: this one's was destroyed)."""
+    stored = mapping.get(METADATA_CRC_KEY)
+    if stored is None:
+        return not required
+    return stored == metadata_crc(name, mapping)
+
+
 def _string(text: str) -> bytes:
     raw = text.encode()
     return struct.pack("<I", len(raw)) + raw
@@ -195,6 +218,8 @@ class McapWriter:
                 self._sync()
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        """A Metadata record, with its CRC entry (METADATA_CRC_KEY) added."""
+        metadata = {**metadata, METADATA_CRC_KEY: metadata_crc(name, metadata)}
         record = _record(OP_METADATA, _string(name) + _string_map(metadata))
         offset = self._offset
         self._write(record)

@@ -97,11 +97,14 @@ def replay_messages(time_s, angle, bias, filter_name: str, config: str) -> list[
     return _rows('{"device_time_s":%.6f,"angle_deg":%.9g,"bias_dps":%.9g' + tail, [t, a, b])
 
 
-def frame_batch_message(boot, sample_frames, sample_time_ns, truth_frames, truth_time_ns) -> bytes:
+def frame_batch_message(
+    boot, first_sample, sample_frames, sample_time_ns, truth_frames, truth_time_ns
+) -> bytes:
     """tiltlog.FrameBatch: the frames exactly as received, base64, with their device times."""
     return json.dumps(
         {
             "boot": int(boot),
+            "first_sample": int(first_sample),
             "sample_count": len(sample_time_ns),
             "sample_frames": base64.b64encode(sample_frames).decode(),
             "sample_device_time_ns": base64.b64encode(

@@ -65,6 +65,9 @@ def link_summary(stats: LinkStats, samples: int, duration_s: float) -> dict[str,
     return summary
 
 
+_FLUSH_INTERVAL_NS = round(layout.FLUSH_INTERVAL_S * 1e9)
+
+
 class RecordingWriter:
     """One recording file. Use as a context manager; close() is idempotent."""
 
@@ -115,6 +118,10 @@ class RecordingWriter:
         self._device_boot: int | None = None  # the boot of the latest tiltlog.device record
         self._device_metadata: dict[str, str] = {}  # that record
         self._closed = False
+        # Chunks also close by device time (at most FLUSH_INTERVAL_S of samples each), not only
+        # when the recorder's wall clock says so: a simulation at full speed runs a hundred
+        # device seconds per wall second, and a cut file must still lose only about a second.
+        self._next_flush_ns: int | None = None
         # The recording ends here (device seconds): later samples of the last read are not
         # part of it. None: no limit.
         self.limit_s: float | None = None
@@ -157,6 +164,12 @@ class RecordingWriter:
             self._samples(batch, start, len(samples), host_ns)
         if truths:
             self._truths(truths, host_ns)
+        # Batches and chunks close here, after the batch's TRUTH frames: they stay in the
+        # FrameBatch of their samples, so a batch lost to damage takes no other's truth.
+        if self._pending_count >= layout.FRAME_BATCH_MAX:
+            self._flush_frames()
+        if self._next_flush_ns is not None and self._last_time_ns >= self._next_flush_ns:
+            self.flush()
 
     def _record(self, record, host_ns: int) -> None:
         if isinstance(record, Hello):
@@ -215,6 +228,7 @@ class RecordingWriter:
         if self._offset_ns is None:
             self._first_time_ns = int(time_ns[0])
             self._offset_ns = host_ns
+            self._next_flush_ns = self._first_time_ns + _FLUSH_INTERVAL_NS
         self.seen_s = float(self.device_seconds(time_ns[-1]))
         if self.limit_s is not None:  # later samples of the last read are past the end
             end = self._first_time_ns + self.limit_s * 1e9
@@ -267,8 +281,6 @@ class RecordingWriter:
         self._pending_count += hi - lo
         self.samples_written += hi - lo
         self._last_time_ns = int(time_ns[-1])
-        if self._pending_count >= layout.FRAME_BATCH_MAX:
-            self._flush_frames()
 
     def _transforms(self, time_ns, board_angle, log_times, host_ns) -> None:
         step = 1_000_000_000 // layout.TRANSFORM_RATE_HZ
@@ -377,6 +389,7 @@ class RecordingWriter:
         )
         body = messages.frame_batch_message(
             self._pending_boot,
+            self.samples_written - self._pending_count,
             b"".join(self._pending_frames),
             times,
             b"".join(self._pending_truth),
@@ -391,6 +404,8 @@ class RecordingWriter:
 
     def flush(self) -> None:
         """Closes the chunk and fsyncs: everything handled so far survives a crash."""
+        if self._last_time_ns is not None:
+            self._next_flush_ns = self._last_time_ns + _FLUSH_INTERVAL_NS
         self._flush_frames()
         try:
             self._mcap.flush_chunk()
