@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import argparse
+import base64
 import json
 import struct
 import subprocess
@@ -29,12 +30,15 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 sys.path.insert(0, str(HERE))
 
+import numpy as np  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from replay_filter import best_seconds, python_loop_seconds, recording, sweep_configs  # noqa: E402
 
 from tiltlog.cli.simulate import simulate_to_file  # noqa: E402
 from tiltlog.kalman import kalman_filter, numba_available  # noqa: E402
 from tiltlog.recording.reader import open_recording  # noqa: E402
+from tiltlog.wire import columns  # noqa: E402
+from tiltlog.wire.columns import Samples  # noqa: E402
 
 
 def handwritten_load(path: Path) -> int:
@@ -45,8 +49,6 @@ def handwritten_load(path: Path) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
     import zstandard
-
-    from tiltlog.recording import reader
 
     open_recording(path)
     with path.open("rb") as f:
@@ -76,7 +78,13 @@ def handwritten_load(path: Path) -> int:
         for _log_time, offset in entries:
             (length,) = struct.unpack_from("<Q", records, offset + 1)
             batches.append(json.loads(records[offset + 31 : offset + 9 + length]))
-    return len(reader._samples_from_batches(batches))
+    frames = b"".join(base64.b64decode(m["sample_frames"]) for m in batches)
+    times = b"".join(base64.b64decode(m["sample_device_time_ns"]) for m in batches)
+    boots = [np.full(m["sample_count"], m["boot"], np.int32) for m in batches]
+    samples = Samples.from_records(
+        columns.records(frames), np.frombuffer(times, "<i8"), np.concatenate(boots)
+    )
+    return len(samples)
 
 
 def bench_load(folder: Path, minutes: float) -> None:

@@ -89,6 +89,9 @@ class ReplayInputs:
     holds: tuple[Hold, ...]
     references: tuple[float, ...]
     frames_lost: int  # from the link summary
+    # samples the file lost to damage (tiltlog.recording.reader) and its one-sentence problems
+    samples_lost_to_damage: int = 0
+    file_problems: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class BoardMatch:
     max_abs_diff_deg: float
     rms_diff_deg: float
     frames_lost: int  # on the link: samples the board filtered that the host never got
+    samples_lost_to_damage: int = 0  # in the file: the same consequence for the reproduction
     per_boot: tuple[tuple[int, int, int], ...] = ()  # (boot, compared, identical) per stretch
 
     def sentence(self) -> str:
@@ -118,6 +122,11 @@ class BoardMatch:
             ) + ")"  # fmt: skip
         if self.frames_lost:
             text += f" ({self.frames_lost} frames lost on the link: the board's state differs)"
+        if self.samples_lost_to_damage:
+            text += (
+                f" ({self.samples_lost_to_damage} samples lost to damage in the file: the "
+                "board's state differs after them)"
+            )
         return text
 
 
@@ -173,6 +182,8 @@ def prepare(recording: Recording) -> ReplayInputs:
         holds=recording_holds(t, truth, recording.load_markers()),
         references=session.ref_angles,
         frames_lost=int(recording.link_summary.get("frames_lost", "0") or 0),
+        samples_lost_to_damage=sum(x.count or 0 for x in recording.sample_losses()),
+        file_problems=tuple(recording.problems()),
     )
 
 
@@ -188,6 +199,7 @@ def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOption
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
+    warnings[:0] = inputs.file_problems  # first: every figure below is of what survived
     warnings.extend(saturation_warnings(inputs))
     warnings.extend(boot_warnings(inputs))
     t = inputs.t
@@ -445,6 +457,7 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
                 max_abs_diff_deg=float(np.max(np.abs(diff))),
                 rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
                 frames_lost=inputs.frames_lost,
+                samples_lost_to_damage=inputs.samples_lost_to_damage,
                 per_boot=tuple(
                     (s.boot, s.hi - s.lo, int(np.count_nonzero(same[s.lo : s.hi])))
                     for s in inputs.spans

@@ -92,6 +92,11 @@ def _cut_in_the_magic(tmp: Path, rec: Path) -> list[str]:
     return ["info", str(tmp / "cut.mcap")]
 
 
+def _onto_a_symlink_to_the_input(tmp: Path, rec: Path) -> list[str]:
+    (tmp / "link.mcap").symlink_to(rec)
+    return ["replay", str(rec), "-o", str(tmp / "link.mcap"), "--force"]
+
+
 # (command line built from a temporary folder and the recording, fragments of the sentence)
 BAD_INPUT = {
     "missing file": (_missing, "does not exist"),
@@ -114,6 +119,11 @@ BAD_INPUT = {
     "--from past the end": (lambda t, r: ["replay", str(r), "--from", "99"], "--from 99 s"),
     "replay onto its input": (
         lambda t, r: ["replay", str(r), "-o", str(r), "--force"],
+        "is also an input",
+    ),
+    "replay onto a symlink to its input": (_onto_a_symlink_to_the_input, "is also an input"),
+    "recover onto its input": (
+        lambda t, r: ["recover", str(r), "-o", str(r), "--force"],
         "is also an input",
     ),
     "export onto its input": (
@@ -153,4 +163,4 @@ def test_a_truncated_recording_is_recovered_not_refused(recording, tmp_path):
     cut.write_bytes(data[: int(len(data) * 0.8)])
     done = run("info", str(cut))
     assert done.returncode == 0, done.stderr
-    assert "was not closed" in done.stdout
+    assert "was never finished" in done.stdout and "tiltlog recover" in done.stdout

@@ -3,7 +3,6 @@ served on a pty with a tee that knows exactly what was sent."""
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import time
 from pathlib import Path
@@ -132,7 +131,7 @@ def channel_counts(report: dict) -> dict[str, int]:
 def recorded_frames(path: Path) -> np.ndarray:
     """The /imu/frames store: every recorded SAMPLE frame as received, (n, 32) uint8."""
     rec = open_recording(path)
-    raw = b"".join(base64.b64decode(m["sample_frames"]) for m in rec._frame_batches())
+    raw = b"".join(batch.frames for batch in rec._frame_batches())
     frames = np.frombuffer(raw, np.uint8).reshape(-1, bp.SAMPLE_FRAME_SIZE)
     assert len(rec.load_samples()) == len(frames)  # and replay's loader sees the same samples
     return frames

@@ -321,7 +321,29 @@ def export(
         topics=split_names(topics) if topics else None, start_s=start, end_s=end, force=force
     )
     result = export_csv(file, csv, options=options)
+    for problem in result.problems:
+        typer.echo(f"tiltlog: warning: {problem}", err=True)
     typer.echo(f"Wrote {result.rows} rows × {len(result.columns)} columns to {result.path}")
+
+
+@app.command()
+def recover(
+    file: Annotated[Path, typer.Argument(help="An unfinished or damaged MCAP recording.")],
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="The complete, indexed copy to write.")
+    ],
+    force: Annotated[bool, typer.Option(help="Overwrite an existing output file.")] = False,
+) -> None:
+    """Rewrite an unfinished or damaged recording as a complete, indexed MCAP file with every
+    message that can be salvaged. Exit code 0: nothing was lost; 3: the copy lacks something
+    the recording once held (each loss is stated)."""
+    from tiltlog.recording.recover import EXIT_SOMETHING_LOST
+    from tiltlog.recording.recover import recover as recover_file
+
+    result = recover_file(file, output, force=force)
+    typer.echo(result.summary())
+    if result.lost:
+        raise typer.Exit(EXIT_SOMETHING_LOST)
 
 
 @app.command()

@@ -6,43 +6,48 @@ import json
 from pathlib import Path
 
 from tiltlog.errors import RecordingError
-from tiltlog.recording import layout
 from tiltlog.recording.reader import Recording, open_recording
 
 
 def recording_facts(rec: Recording) -> dict:
-    """Everything `info` reports, as plain data (the --json output)."""
-    samples = rec.topic_counts.get(layout.IMU.topic, 0)
-    if "duration_s" in rec.link_summary:  # device time, first to last sample
-        duration = float(rec.link_summary["duration_s"])
-    else:  # a file that was not closed: its messages' time span
-        duration = (rec.end_ns - rec.start_ns) * 1e-9 if rec.end_ns > rec.start_ns else 0.0
+    """Everything `info` reports, as plain data (the --json output). Reads and checks every
+    chunk: the samples counted are those replay and export load."""
+    try:
+        loaded = rec.load_samples()
+    except RecordingError as err:
+        loaded, no_samples = None, str(err)
+    else:
+        no_samples = None
+    samples = len(loaded) if loaded is not None else 0
+    topics = rec.readable_topic_counts()
+    if loaded is not None and samples > 1:  # device time, first to last sample read
+        duration = float(loaded.device_time_ns[-1] - loaded.device_time_ns[0]) * 1e-9
+    else:
+        duration = 0.0
     # n samples span n-1 intervals
     rate = (samples - 1) / duration if duration > 0 and samples > 1 else 0.0
     facts = {
         "file": str(rec.path),
         "complete": not rec.recovered,
+        "problems": rec.problems() + ([no_samples] if no_samples else []),
+        "samples_lost": sum(x.count or 0 for x in rec.sample_losses()),
         "duration_s": round(duration, 6),
         "samples": samples,
         "achieved_rate_hz": round(rate, 3),
-        "topics": dict(sorted(rec.topic_counts.items())),
+        "topics": dict(sorted(topics.items())),
         "link": dict(rec.link_summary),
         "session": dict(rec.session),
         "device": rec.device.to_metadata() if rec.device else {},
-        "boots": _boots(rec),
+        "boots": _boots(rec, loaded),
     }
     return facts
 
 
-def _boots(rec: Recording) -> list[dict]:
+def _boots(rec: Recording, samples) -> list[dict]:
     """Where each boot (and device record) begins, with its calibration: the stretches replay,
     export and tune convert and filter separately (tiltlog.wire.device_info.device_spans)."""
-    if rec.device is None:
-        return []
-    try:
-        samples = rec.load_samples()
-    except RecordingError:
-        return []  # nothing to place them on; the sample count above says so
+    if rec.device is None or samples is None:
+        return []  # nothing to place them on; the sample count says so
     time_s = samples.time_s
     return [
         {
@@ -69,10 +74,16 @@ def describe_recording(path: Path | str, *, as_json: bool = False) -> str:
 
 def format_facts(facts: dict) -> str:
     lines = [f"{facts['file']}"]
-    if not facts["complete"]:
+    for problem in facts["problems"]:
+        lines.append(f"  PROBLEM: {problem}")
+    if not facts["complete"] and not facts["problems"]:
         lines.append(
-            "  NOTE: the file was not closed (power cut or kill); everything up to the last "
-            "flushed second was recovered."
+            "  NOTE: the file's index is missing or damaged; it was read record by record and "
+            "nothing is missing."
+        )
+    if not facts["problems"]:
+        lines.append(
+            "  checked   every chunk's CRC, every metadata record and every frame's CRC-32"
         )
     session = facts["session"]
     where = ""
@@ -87,9 +98,10 @@ def format_facts(facts: dict) -> str:
         lines.append(f"  note      {session['note']}")
     if session.get("ref_angles_deg"):
         lines.append(f"  reference {session['ref_angles_deg']} deg")
+    lost = f", {facts['samples_lost']} lost to damage" if facts["samples_lost"] else ""
     lines.append(
         f"  samples   {facts['samples']} over {facts['duration_s']:.3f} s "
-        f"({facts['achieved_rate_hz']:.2f} Hz achieved)"
+        f"({facts['achieved_rate_hz']:.2f} Hz achieved){lost}"
     )
     link = facts["link"]
     if link:

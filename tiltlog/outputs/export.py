@@ -76,6 +76,7 @@ class ExportResult:
     path: Path
     rows: int
     columns: tuple[str, ...]
+    problems: tuple[str, ...] = ()  # what the recording lost to damage (one sentence each)
 
 
 def export_csv(
@@ -84,11 +85,12 @@ def export_csv(
     """Writes the recording at source as one CSV table at out (see the module docstring)."""
     # Check the output first: a wrong path should not cost reading an hour of samples.
     out = check_output_path(out, force=options.force, inputs=[source])
-    columns = export_columns(open_recording(source), options=options)
+    recording = open_recording(source)
+    columns = export_columns(recording, options=options)
     rows = write_series_csv(
         out, columns, decimals=column_decimals(), force=options.force, inputs=[source]
     )
-    return ExportResult(out, rows, tuple(columns))
+    return ExportResult(out, rows, tuple(columns), tuple(recording.problems()))
 
 
 def column_decimals() -> dict[str, int]:

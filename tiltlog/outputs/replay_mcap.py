@@ -29,11 +29,6 @@ from tiltlog.recording.mcap_writer import McapWriter
 from tiltlog.recording.reader import Recording
 from tiltlog.replay import ReplayInputs, ReplayOptions, TrialResult
 
-# Each recorded topic keeps its chunk group; anything else goes to group 0, and the replayed
-# topics to a group of their own (a reader of /tilt or /imu/frames decompresses none of them).
-_CHUNK_GROUPS = {t.topic: t.chunk_group for t in layout.RECORDED_TOPICS}
-REPLAY_CHUNK_GROUP = 1 + max(_CHUNK_GROUPS.values())
-
 
 def replay_topics(result: TrialResult) -> dict[str, tuple[str, str, str]]:
     """estimate name -> (topic, filter, config text) for every replayed (non-baseline) series.
@@ -75,7 +70,7 @@ def write_replay_mcap(
                 channel.message_encoding,
                 schema_ids.get(channel.schema_id, 0),
                 dict(channel.metadata),
-                chunk_group=_CHUNK_GROUPS.get(channel.topic, 0),
+                chunk_group=layout.chunk_group(channel.topic),
             )
 
         for schema, channel in _original_channels(recording):
@@ -118,42 +113,19 @@ def _replaced(channel) -> bool:
 
 
 def _original_channels(recording: Recording):
-    """(schema, channel) of every channel in an indexed file's summary (none if recovered)."""
-    if recording.recovered:
-        return []
-    from mcap.reader import make_reader
-
-    with recording.path.open("rb") as src:
-        summary = make_reader(src).get_summary()
-    return [(summary.schemas.get(ch.schema_id), ch) for _, ch in sorted(summary.channels.items())]
+    """(schema, channel) of every channel of the recording, in id order."""
+    scan = recording.scan
+    return [(scan.schemas.get(ch.schema_id), ch) for _, ch in sorted(scan.channels.items())]
 
 
 def _original_messages(recording: Recording):
-    """(schema, channel, message) of every message, also from a file that was never closed."""
-    import struct
-
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    with recording.path.open("rb") as src:
-        if not recording.recovered:
-            from mcap.reader import make_reader
-
-            yield from make_reader(src).iter_messages(log_time_order=False)
-            return
-        schemas, channels = {}, {}
-        try:
-            for record in StreamReader(src, validate_crcs=True).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    channel = channels[record.channel_id]
-                    yield schemas.get(channel.schema_id), channel, record
-        except (McapError, struct.error, ValueError, EOFError):
-            return  # the cut: everything before it was copied
+    """(schema, channel, message) of every message that passes its chunk's checks, also from
+    a file that was never closed (tiltlog.recording.mcap_scan)."""
+    scan = recording.scan
+    for message in scan.messages():
+        channel = scan.channels.get(message.channel_id)
+        if channel is not None:
+            yield scan.schemas.get(channel.schema_id), channel, message
 
 
 def _replay_channels(writer: McapWriter, result: TrialResult) -> dict[str, tuple[int, str, str]]:
@@ -167,7 +139,7 @@ def _replay_channels(writer: McapWriter, result: TrialResult) -> dict[str, tuple
             "json",
             schema_id,
             {"filter": filter_name, "config": config},
-            chunk_group=REPLAY_CHUNK_GROUP,
+            chunk_group=layout.REPLAY_CHUNK_GROUP,
         )
         out[name] = (cid, filter_name, config)
     return out

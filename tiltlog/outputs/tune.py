@@ -472,7 +472,8 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
         tuple(pool),
         scorer.response_kind,
         len(files),
-        sources=scorer.sources(),
+        # what a recording lost to damage comes first: the scores are of what survived
+        sources=tuple(p for t in trials for p in t.inputs.file_problems) + scorer.sources(),
         grid_size=len(grid),
         max_settling_s=options.max_settling_s if options.objective == "noise" else None,
     )

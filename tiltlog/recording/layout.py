@@ -62,6 +62,11 @@ DEVICE_BOOT = "boot"
 DEVICE_AFTER_NS = "applies_after_ns"
 META_SESSION = "tiltlog.session"  # experiment, trial, note, reference angles, host, version …
 META_LINK_SUMMARY = "tiltlog.link_summary"  # final link counters, written at close
+# ... and in files written by `tiltlog recover`, three more keys: the file it was recovered
+# from, how many samples it had lost, and one sentence on everything lost.
+LINK_RECOVERED_FROM = "recovered_from"
+LINK_SAMPLES_LOST = "samples_lost_to_damage"
+LINK_LOST = "lost"
 META_REPLAY = "tiltlog.replay"  # in replayed files: what was replayed, with which filters
 
 # How often the recorder closes a zstd chunk and fsyncs: the most a crash can lose.
@@ -72,6 +77,20 @@ FRAME_BATCH_MAX = 1000
 
 def replay_topic(label: str) -> str:
     return REPLAY_PREFIX + label
+
+
+_CHUNK_GROUPS = {t.topic: t.chunk_group for t in RECORDED_TOPICS}
+# The replayed topics go to chunks of their own: a reader of /tilt or /imu/frames decompresses
+# none of them.
+REPLAY_CHUNK_GROUP = 1 + max(_CHUNK_GROUPS.values())
+
+
+def chunk_group(topic: str) -> int:
+    """The chunk group a topic's messages are written to (in recordings, replayed and
+    recovered files alike); any other topic goes to group 0."""
+    if topic.startswith(REPLAY_PREFIX):
+        return REPLAY_CHUNK_GROUP
+    return _CHUNK_GROUPS.get(topic, 0)
 
 
 @cache

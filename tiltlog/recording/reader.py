@@ -1,27 +1,31 @@
-"""Reading tiltlog recordings: metadata, topic counts, and the lossless sample columns, fast.
+"""Reading tiltlog recordings: metadata and the lossless sample columns, checked, fast.
 
 The samples are loaded from the `/imu/frames` topic (the SAMPLE frames exactly as received,
 batched; see docs/recording.md), never from the per-sample JSON topics: the recorder writes that
-topic to chunks of its own, so mcap's reader, with every chunk's CRC checked, decompresses and
-parses only those few messages, and the frames are decoded with one numpy structured dtype.
+topic to chunks of its own, so only those few chunks are decompressed, and the frames are decoded
+with one numpy structured dtype.
 
-A file that was not closed (power cut, kill -9) has no summary; it is read record by record up
-to the last complete chunk, and the Recording says it was recovered.
+Nothing read is trusted unchecked (tiltlog.recording.mcap_scan): every chunk's CRC, every
+metadata record's CRC, and every stored frame's own CRC-32. What fails is skipped and counted,
+and ``Recording.problems()`` says in one sentence each what was lost: how many samples and
+where (each batch says how many samples came before it, so the samples of a lost batch are
+counted exactly), or that the file was never finished and where it ends.
 """
 
 from __future__ import annotations
 
-import base64
+import binascii
 import json
-import struct
+import zlib
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 
 from tiltlog.errors import RecordingError
-from tiltlog.recording import layout
-from tiltlog.recording.mcap_writer import MAGIC
+from tiltlog.firmware import binary_protocol as bp
+from tiltlog.recording import layout, mcap_scan
 from tiltlog.wire import columns
 from tiltlog.wire.columns import Samples, TruthColumns
 from tiltlog.wire.device_info import DeviceInfo, DeviceRecord, DeviceSpan, device_spans
@@ -34,6 +38,40 @@ class Marker:
     reference_angle_deg: float | None
 
 
+@dataclass(frozen=True)
+class SampleLoss:
+    """Samples the file held once and no longer does (damage), between two that survive."""
+
+    count: int | None  # None: not known (a file written before batches counted their samples)
+    after_s: float | None  # device time of the last sample before them (None: the start)
+    before_s: float | None  # of the first sample after them (None: the end of the file)
+    why: str  # "damaged chunk", "failed CRC-32"
+
+
+@dataclass(frozen=True)
+class _FrameBatch:
+    log_time: int
+    boot: int
+    first_sample: int | None
+    count: int  # as stored, before frames failing their CRC are dropped
+    frames: bytes
+    time_ns: np.ndarray
+    truth_count: int
+    truth_b64: tuple[str, str]  # frames, device times: decoded only by load_truth
+
+    def truth(self) -> tuple[bytes, np.ndarray] | None:
+        """(TRUTH frames, their device times), or None when they do not decode to their count."""
+        try:
+            frames, times = (binascii.a2b_base64(text) for text in self.truth_b64)
+        except (binascii.Error, ValueError):
+            return None
+        if len(frames) != self.truth_count * columns.TRUTH_FRAME_SIZE or len(times) != (
+            self.truth_count * 8
+        ):
+            return None
+        return frames, np.frombuffer(times, "<i8")
+
+
 @dataclass
 class Recording:
     """An opened recording. Cheap: columns are loaded on demand with load_samples()."""
@@ -44,65 +82,263 @@ class Recording:
     metadata_records: tuple[tuple[str, dict[str, str]], ...]  # every Metadata record, in order
     session: dict[str, str]
     link_summary: dict[str, str]
-    topic_counts: dict[str, int]
     start_ns: int
     end_ns: int
-    recovered: bool  # True when the file had no summary (not closed) and was read to its end
-    _records: list | None = field(default=None, repr=False)  # a scanned file's messages
-    _batches: list | None = field(default=None, repr=False)
+    recovered: bool  # True when the file had no intact summary and was read record by record
+    scan: mcap_scan.McapScan = field(repr=False)
+    _batches: list[_FrameBatch] | None = field(default=None, repr=False)
+    _frame_losses: list[SampleLoss] = field(default_factory=list, repr=False)
+    _bad_json: dict[str, int] = field(default_factory=dict, repr=False)
 
     def require_device(self) -> DeviceInfo:
         if self.device is None:
             raise RecordingError(
                 f"{self.path} has no tiltlog.device metadata, so its raw counts cannot be "
-                "converted; it was not recorded by tiltlog record."
+                "converted; it was not recorded by tiltlog record"
+                + (", or that record is damaged." if self._metadata_damaged() else ".")
             )
         return self.device
+
+    @property
+    def topic_counts(self) -> dict[str, int]:
+        """Messages per topic as the file's indexes state them (damaged chunks included; see
+        readable_topic_counts)."""
+        counts = self.scan.channel_message_counts
+        if counts is None:
+            counts = {}
+            for chunk in self.scan.chunks:
+                for cid, n in (chunk.message_counts or {}).items():
+                    counts[cid] = counts.get(cid, 0) + n
+        out = {ch.topic: 0 for ch in self.scan.channels.values()}
+        for cid, n in counts.items():
+            if cid in self.scan.channels:
+                out[self.scan.channels[cid].topic] += n
+        return out
+
+    def readable_topic_counts(self) -> dict[str, int]:
+        """Messages per topic in the chunks that pass their checks (reads every chunk)."""
+        out = {ch.topic: 0 for ch in self.scan.channels.values()}
+        for cid, n in self.scan.readable_message_counts().items():
+            if cid in self.scan.channels:
+                out[self.scan.channels[cid].topic] += n
+        return out
 
     def device_spans(self, samples: Samples) -> tuple[DeviceSpan, ...]:
         """Where each boot and device record applies (tiltlog.wire.device_info.device_spans)."""
         self.require_device()
         return device_spans(self.device_records, samples.boot, samples.device_time_ns)
 
-    def _frame_batches(self) -> list[dict]:
+    def _frame_batches(self) -> list[_FrameBatch]:
         if self._batches is None:
-            self._batches = list(_iter_topic_messages(self, layout.FRAMES.topic))
-        return [msg for _log_time, msg in self._batches]
+            self._batches = []
+            for log_time, msg in self._topic_messages(layout.FRAMES.topic):
+                batch = _frame_batch(log_time, msg)
+                if batch is None:
+                    self._bad_json[layout.FRAMES.topic] = (
+                        self._bad_json.get(layout.FRAMES.topic, 0) + 1
+                    )
+                else:
+                    self._batches.append(batch)
+            self._frame_losses = _losses(self._batches, self._stored_total())
+        return self._batches
+
+    def _stored_total(self) -> int | None:
+        """How many samples the recorder stored, from the link summary written at close."""
+        try:
+            return int(self.link_summary["samples"])
+        except (KeyError, ValueError):
+            return None
 
     def log_time_offset_ns(self) -> int:
         """log_time − device time of the samples (docs/recording.md, Timing)."""
-        self._frame_batches()
-        for log_time, msg in self._batches:
-            if msg["sample_count"]:
-                first = np.frombuffer(base64.b64decode(msg["sample_device_time_ns"]), "<i8")[0]
-                return int(log_time) - int(first)
+        for batch in self._frame_batches():
+            if len(batch.time_ns):
+                return int(batch.log_time) - int(batch.time_ns[0])
         return self.start_ns
 
     def load_samples(self) -> Samples:
         batches = self._frame_batches()
-        if not batches:
-            raise RecordingError(
-                f"{self.path} has no samples on the {layout.FRAMES.topic} topic; it is not a "
-                "tiltlog recording, or nothing was received (see tiltlog info)."
+        good = [_valid_frames(b) for b in batches]
+        dropped = [(b, ok) for b, ok in zip(batches, good) if not ok.all()]
+        self._frame_losses = _losses(batches, self._stored_total()) + [
+            _crc_loss(b, ok) for b, ok in dropped
+        ]
+        count = sum(int(ok.sum()) for ok in good)
+        if count == 0:
+            raise RecordingError(self._no_samples())
+        frames = b"".join(
+            b.frames if ok.all() else columns.records(b.frames)[ok].tobytes()
+            for b, ok in zip(batches, good)
+        )
+        return Samples.from_records(
+            columns.records(frames),
+            np.concatenate([b.time_ns[ok] for b, ok in zip(batches, good)]),
+            np.concatenate(
+                [np.full(int(ok.sum()), b.boot, np.int32) for b, ok in zip(batches, good)]
+            ),
+        )
+
+    def _no_samples(self) -> str:
+        frames_channels = self.scan.channel_ids([layout.FRAMES.topic])
+        if not frames_channels:
+            return f"{self.path} has no {layout.FRAMES.topic} topic; it is not a tiltlog recording."
+        damaged = [d for d in self.scan.damaged_chunks() if _holds(d, frames_channels)]
+        if damaged:
+            return (
+                f"{self.path} is damaged: none of its samples could be read ({len(damaged)} "
+                f"chunk{'s' if len(damaged) != 1 else ''} of {layout.FRAMES.topic} failed "
+                "their checks)."
             )
-        return _samples_from_batches(batches)
+        if self.scan.cut is not None:
+            return (
+                f"{self.path} was cut before its first second of samples was written, so it "
+                "holds no samples; it is an unfinished recording (power cut, kill, or a copy "
+                "that did not finish)."
+            )
+        return (
+            f"{self.path} holds no samples: nothing was received while it recorded (see "
+            "tiltlog info)."
+        )
 
     def load_truth(self) -> TruthColumns | None:
         """The simulator's ground truth, or None for a recording of real hardware."""
-        batches = [m for m in self._frame_batches() if m.get("truth_count")]
-        if not batches:
+        decoded = [b.truth() for b in self._frame_batches() if b.truth_count]
+        decoded = [d for d in decoded if d is not None]  # (a damaged one: its truth is lost)
+        if not decoded:
             return None
-        raw = b"".join(base64.b64decode(m["truth_frames"]) for m in batches)
-        times = b"".join(base64.b64decode(m["truth_device_time_ns"]) for m in batches)
-        return TruthColumns.from_records(
-            columns.records(raw, columns.TRUTH_DTYPE), np.frombuffer(times, "<i8")
-        )
+        raw = b"".join(frames for frames, _ in decoded)
+        times = np.concatenate([t for _, t in decoded])
+        ok = _valid_truth(raw, len(times))
+        return TruthColumns.from_records(columns.records(raw, columns.TRUTH_DTYPE)[ok], times[ok])
 
     def load_markers(self) -> list[Marker]:
-        return [
-            Marker(m["device_time_s"], m["label"], m.get("reference_angle_deg"))
-            for _log_time, m in _iter_topic_messages(self, layout.MARKERS.topic)
-        ]
+        markers = []
+        for _log_time, m in self._topic_messages(layout.MARKERS.topic):
+            try:
+                markers.append(
+                    Marker(float(m["device_time_s"]), str(m["label"]), m.get("reference_angle_deg"))
+                )
+            except (KeyError, TypeError, ValueError):
+                self._bad_json[layout.MARKERS.topic] = (
+                    self._bad_json.get(layout.MARKERS.topic, 0) + 1
+                )
+        return markers
+
+    def _topic_messages(self, topic: str):
+        """(log_time, JSON object) of one topic in log-time order, from the chunks that pass
+        their checks; a message that is not a JSON object is counted and skipped."""
+        ids = self.scan.channel_ids([topic])
+        if not ids:
+            return []
+        out = []
+        for message in self.scan.messages(ids):
+            try:
+                value = json.loads(message.data)
+            except ValueError:  # (UnicodeDecodeError too): possible only where a chunk has no CRC
+                value = None
+            if isinstance(value, dict):
+                out.append((message.log_time, value))
+            else:
+                self._bad_json[topic] = self._bad_json.get(topic, 0) + 1
+        out.sort(key=lambda item: item[0])
+        return out
+
+    # ---- what was lost ----
+    def sample_losses(self) -> list[SampleLoss]:
+        """Samples lost to damage among those read so far (load_samples reads them all)."""
+        self._frame_batches()
+        return list(self._frame_losses)
+
+    def problems(self, *, hint_recover: bool = True) -> list[str]:
+        """One sentence per kind of damage found so far, for the user (empty: none)."""
+        sentences = []
+        frames = self.scan.channel_ids([layout.FRAMES.topic])
+        losses = self.sample_losses()
+        frame_chunks = [d for d in self.scan.damaged_chunks() if _holds(d, frames)]
+        recovered = self._recovered_note()
+        if recovered is not None:
+            sentences.append(recovered[0])
+            if sum(x.count or 0 for x in losses) == recovered[1]:
+                losses = []  # the loss that note describes, not new damage
+        if losses:
+            sentences.append(_loss_sentence(self.path, losses))
+        elif frame_chunks or self._bad_json.get(layout.FRAMES.topic):
+            sentences.append(
+                f"{self.path} is damaged: {len(frame_chunks)} chunk"
+                f"{'s' if len(frame_chunks) != 1 else ''} of samples failed their checks and "
+                "were skipped (the file is older than the sample counts that would say how "
+                "many samples they held); every other sample was read and checked."
+            )
+        other: dict[str, int] = {}
+        for damage in self.scan.damaged_chunks():
+            for cid, n in (damage.lost_messages or {}).items():
+                if cid not in frames and cid in self.scan.channels:
+                    topic = self.scan.channels[cid].topic
+                    other[topic] = other.get(topic, 0) + n
+        for topic, n in self._bad_json.items():
+            if topic != layout.FRAMES.topic:
+                other[topic] = other.get(topic, 0) + n
+        if other:
+            listed = ", ".join(f"{n} on {topic}" for topic, n in sorted(other.items()))
+            consequence = (
+                "markers set while recording may be missing"
+                if layout.MARKERS.topic in other
+                else "the samples do not depend on them"
+            )
+            sentences.append(f"{self.path} also lost messages to damage ({listed}); {consequence}.")
+        skipped = [d for d in self.scan.damage if d.kind == "record"]
+        if skipped:
+            sentences.append(
+                f"{self.path} has {len(skipped)} unreadable stretch"
+                f"{'es' if len(skipped) != 1 else ''} of bytes, skipped"
+                + ("." if losses else "; what they held is not known.")
+            )
+        metadata = [d for d in self.scan.damage if d.kind == "metadata"]
+        if metadata:
+            sentences.append(
+                f"{self.path} has {len(metadata)} damaged metadata record"
+                f"{'s' if len(metadata) != 1 else ''} ({metadata[0].reason}), ignored."
+            )
+        if self.scan.cut is not None:
+            sentences.append(self._cut_sentence(hint_recover))
+        return sentences
+
+    def _recovered_note(self) -> tuple[str, int] | None:
+        """(sentence, samples lost) for a file written by tiltlog recover."""
+        source = self.link_summary.get(layout.LINK_RECOVERED_FROM)
+        if source is None:
+            return None
+        try:
+            lost = int(self.link_summary.get(layout.LINK_SAMPLES_LOST, "0"))
+        except ValueError:
+            lost = -1
+        what = self.link_summary.get(layout.LINK_LOST, "")
+        if what in ("", "nothing"):
+            return None
+        return (
+            f"{self.path} was recovered by tiltlog recover from {source}, and lacks what that "
+            f"file had lost: {what}",
+            lost,
+        )
+
+    def _cut_sentence(self, hint_recover: bool) -> str:
+        ends = ""
+        batches = [b for b in self._frame_batches() if len(b.time_ns)]
+        if batches:
+            ends = f" it holds the samples up to {batches[-1].time_ns[-1] / 1e9:.2f} s, and"
+        hint = (
+            "; `tiltlog recover` writes a complete, indexed copy that every MCAP reader opens"
+            if hint_recover
+            else ""
+        )
+        return (
+            f"{self.path} was never finished (the recorder was killed, the power was cut, or "
+            f"the copy is incomplete):{ends} whatever was recorded after its last complete "
+            f"second is not in it{hint}."
+        )
+
+    def _metadata_damaged(self) -> bool:
+        return any(d.kind == "metadata" for d in self.scan.damage)
 
 
 # ---- opening ----
@@ -110,56 +346,22 @@ def open_recording(path: Path | str) -> Recording:
     """Opens a recording and reads its summary and metadata (not its samples)."""
     path = Path(path)
     try:
-        with path.open("rb") as f:
-            head = f.read(len(MAGIC))
+        if not mcap_scan.looks_like_mcap(path):
+            raise RecordingError(
+                f"{path} is not an MCAP file (it does not start with the MCAP magic)."
+            )
+        scan = mcap_scan.scan(path)
     except FileNotFoundError as err:
         raise RecordingError(f"{path} does not exist.") from err
     except IsADirectoryError as err:
         raise RecordingError(f"{path} is a folder, not an MCAP recording.") from err
     except PermissionError as err:
         raise RecordingError(f"{path} cannot be read: permission denied.") from err
-    if head != MAGIC:
-        raise RecordingError(f"{path} is not an MCAP file (it does not start with the MCAP magic).")
-    try:
-        return _open_indexed(path)
-    except _NoSummary:
-        return _open_by_scanning(path)
-
-
-class _NoSummary(Exception):
-    pass
-
-
-def _open_indexed(path: Path) -> Recording:
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    with path.open("rb") as f:
-        try:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            if summary is None:
-                raise _NoSummary
-            metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
-        except (McapError, struct.error, ValueError, EOFError) as err:
-            raise _NoSummary from err
-    channels = summary.channels
-    counts = summary.statistics.channel_message_counts if summary.statistics else {}
-    topic_counts = {ch.topic: counts.get(cid, 0) for cid, ch in channels.items()}
-    stats = summary.statistics
-    return _recording(
-        path,
-        metadata,
-        topic_counts,
-        stats.message_start_time if stats else 0,
-        stats.message_end_time if stats else 0,
-    )
-
-
-def _recording(path, metadata, topic_counts, start_ns, end_ns, **access) -> Recording:
-    """``metadata``: (name, string map) of every Metadata record, in file order."""
+    metadata = [(m.name, m.metadata) for m in scan.metadata]
     latest = dict(metadata)
     devices = tuple(_device_record(m) for name, m in metadata if name == layout.META_DEVICE)
+    starts = [c.start_ns for c in scan.chunks]
+    ends = [c.end_ns for c in scan.chunks]
     return Recording(
         path=path,
         device=devices[-1].device if devices else None,
@@ -167,11 +369,10 @@ def _recording(path, metadata, topic_counts, start_ns, end_ns, **access) -> Reco
         metadata_records=tuple(metadata),
         session=latest.get(layout.META_SESSION, {}),
         link_summary=latest.get(layout.META_LINK_SUMMARY, {}),
-        topic_counts=topic_counts,
-        start_ns=start_ns,
-        end_ns=end_ns,
-        recovered="_records" in access,
-        **access,
+        start_ns=min(starts) if starts else 0,
+        end_ns=max(ends) if ends else 0,
+        recovered=not scan.complete,
+        scan=scan,
     )
 
 
@@ -194,71 +395,140 @@ def _device_record(meta: dict[str, str]) -> DeviceRecord:
     )
 
 
-def _open_by_scanning(path: Path) -> Recording:
-    """A file without a summary: read every complete record, stop quietly at the cut."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata
-    from mcap.stream_reader import StreamReader
+# ---- frame batches ----
+def _frame_batch(log_time: int, msg: dict) -> _FrameBatch | None:
+    """A FrameBatch message decoded and checked for shape; None when it is not one."""
+    try:
+        count = msg["sample_count"]
+        truth_count = msg["truth_count"]
+        first = msg.get("first_sample")
+        boot = msg["boot"]
+        if not all(isinstance(v, int) for v in (count, truth_count, boot)):
+            return None
+        if first is not None and (not isinstance(first, int) or first < 0):
+            return None
+        frames = binascii.a2b_base64(msg["sample_frames"])
+        times = binascii.a2b_base64(msg["sample_device_time_ns"])
+        truth = (msg["truth_frames"], msg["truth_device_time_ns"])
+        if not all(isinstance(text, str) for text in truth):
+            return None
+    except (KeyError, TypeError, binascii.Error, ValueError):
+        # (not validating the alphabet: a stray character changes the length or a frame's
+        # CRC-32, both checked below and in _valid_frames, at a fifth of the cost)
+        return None
+    if (
+        min(count, truth_count) < 0
+        or len(frames) != count * bp.SAMPLE_FRAME_SIZE
+        or len(times) != count * 8
+    ):
+        return None
+    return _FrameBatch(
+        log_time,
+        boot,
+        first,
+        count,
+        frames,
+        np.frombuffer(times, "<i8"),
+        truth_count,
+        truth,
+    )
 
-    records: list[tuple[str, dict]] = []
-    metadata: list[tuple[str, dict[str, str]]] = []
-    topics: dict[int, str] = {}
-    counts: dict[str, int] = {}
-    start = end = None
-    with path.open("rb") as f:
-        try:
-            for record in StreamReader(f, skip_magic=False, validate_crcs=True).records:
-                if isinstance(record, Channel):
-                    topics[record.id] = record.topic
-                    counts.setdefault(record.topic, 0)
-                elif isinstance(record, Message):
-                    topic = topics.get(record.channel_id, "")
-                    counts[topic] = counts.get(topic, 0) + 1
-                    start = record.log_time if start is None else min(start, record.log_time)
-                    end = record.log_time if end is None else max(end, record.log_time)
-                    if topic in (layout.FRAMES.topic, layout.MARKERS.topic):
-                        records.append((topic, record.log_time, json.loads(record.data)))
-                elif isinstance(record, Metadata):
-                    metadata.append((record.name, dict(record.metadata)))
-        except (McapError, struct.error, ValueError, EOFError):
-            pass  # the file ends mid-record: everything before the cut is kept
-    return _recording(path, metadata, counts, start or 0, end or 0, _records=records)
+
+@cache
+def _valid_run_crc(frame_size: int, count: int, template: bytes) -> int:
+    """zlib.crc32 of `count` valid frames back to back (see _all_valid)."""
+    return zlib.crc32(template * count)
 
 
-# ---- message access ----
-def _iter_topic_messages(rec: Recording, topic: str):
-    """(log_time, JSON message) of one topic, in log-time order, parsing nothing else.
+def _all_valid(buf: bytes, frame_size: int, count: int, template: bytes) -> bool:
+    """Whether every frame of buf (sync included) passes its CRC-32, in one zlib.crc32 call.
 
-    Indexed files are read with mcap's own reader, chunk CRCs checked: its chunk and Message
-    Index access is as fast as tiltlog's hand-written one was (benchmarks/replay.py), because
-    the speed comes from the chunk groups (one topic's chunks hold nothing else).
+    CRC-32 is affine: the CRC of two blocks back to back depends only on each block's CRC and
+    the second one's length (zlib's crc32_combine). Every valid frame (the sync, then a
+    message followed by its own CRC) has the same CRC, so any run of `count` valid frames has
+    the CRC of `count` copies of one valid frame. A damaged frame changes that value (as any
+    CRC-32 check would miss it: with probability 2^-32), and then the frames are checked one by
+    one. The same test as columns.validate, at the speed of one crc32 over the buffer.
     """
-    if rec._records is not None:
-        for t, log_time, msg in rec._records:
-            if t == topic:
-                yield log_time, msg
-        return
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    with rec.path.open("rb") as f:
-        try:
-            reader = make_reader(f, validate_crcs=True)
-            for _schema, _channel, message in reader.iter_messages(topics=[topic]):
-                yield message.log_time, json.loads(message.data)
-        except (McapError, ValueError, EOFError, struct.error) as err:
-            # zstandard's ZstdError and json's errors are ValueErrors too
-            raise RecordingError(
-                f"{rec.path} is damaged: its {topic} messages cannot be read ({err})."
-            ) from err
+    return zlib.crc32(buf) == _valid_run_crc(frame_size, count, template)
 
 
-def _samples_from_batches(batches: list[dict]) -> Samples:
-    frames = [base64.b64decode(m["sample_frames"]) for m in batches]
-    times = [np.frombuffer(base64.b64decode(m["sample_device_time_ns"]), "<i8") for m in batches]
-    boots = [np.full(m["sample_count"], m["boot"], np.int32) for m in batches]
-    return Samples.from_records(
-        columns.records(b"".join(frames)),
-        np.concatenate(times) if times else np.zeros(0, np.int64),
-        np.concatenate(boots) if boots else np.zeros(0, np.int32),
+def _template(frame_type: int, payload_size: int) -> bytes:
+    frame = bytearray(bp.SYNC + bytes((payload_size, frame_type)) + bytes(2 + payload_size + 4))
+    crc = zlib.crc32(bytes(frame[2 : 2 + 4 + payload_size]))
+    frame[-4:] = crc.to_bytes(4, "little")
+    return bytes(frame)
+
+
+_SAMPLE_TEMPLATE = _template(bp.SAMPLE, bp.SAMPLE_SIZE)
+_TRUTH_TEMPLATE = _template(bp.TRUTH, bp.TRUTH_SIZE)
+
+
+def _valid_frames(batch: _FrameBatch) -> np.ndarray:
+    """Per SAMPLE frame of the batch: True when it is a whole valid frame."""
+    if _all_valid(batch.frames, bp.SAMPLE_FRAME_SIZE, batch.count, _SAMPLE_TEMPLATE):
+        return np.ones(batch.count, bool)
+    return columns.validate(batch.frames)
+
+
+def _valid_truth(raw: bytes, count: int) -> np.ndarray:
+    if _all_valid(raw, columns.TRUTH_FRAME_SIZE, count, _TRUTH_TEMPLATE):
+        return np.ones(count, bool)
+    records = columns.records(raw, columns.TRUTH_DTYPE)
+    head = records["len"] == bp.TRUTH_SIZE
+    head &= records["type"] == bp.TRUTH
+    head &= np.frombuffer(records["sync"].tobytes(), "S2") == bp.SYNC
+    return head & columns.check_crc(raw, columns.TRUTH_FRAME_SIZE)
+
+
+# ---- counting what was lost ----
+def _losses(batches: list[_FrameBatch], stored_total: int | None) -> list[SampleLoss]:
+    """Samples missing between the batches that survive: each batch says how many samples the
+    recorder had stored before it (first_sample), so a gap is counted exactly."""
+    counted = [b for b in batches if b.first_sample is not None]
+    if not counted:
+        return []
+    counted.sort(key=lambda b: b.first_sample)
+    losses = []
+    expected, after = 0, None
+    for b in counted:
+        if b.first_sample > expected:
+            before = float(b.time_ns[0]) / 1e9 if len(b.time_ns) else None
+            losses.append(SampleLoss(b.first_sample - expected, after, before, "damaged chunk"))
+        expected = max(expected, b.first_sample + b.count)
+        if len(b.time_ns):
+            after = float(b.time_ns[-1]) / 1e9
+    if stored_total is not None and stored_total > expected:
+        losses.append(SampleLoss(stored_total - expected, after, None, "damaged chunk"))
+    return losses
+
+
+def _crc_loss(batch: _FrameBatch, ok: np.ndarray) -> SampleLoss:
+    bad = np.flatnonzero(~ok)
+    times = batch.time_ns
+    after = float(times[bad[0] - 1]) / 1e9 if bad[0] > 0 else None
+    before = float(times[bad[-1] + 1]) / 1e9 if bad[-1] + 1 < len(times) else None
+    return SampleLoss(len(bad), after, before, "failed CRC-32")
+
+
+def _holds(damage: mcap_scan.Damage, channel_ids: set[int]) -> bool:
+    chunk = damage.chunk
+    if chunk is None or chunk.channels is None:
+        return True  # not known: it may have
+    return bool(channel_ids & chunk.channels)
+
+
+def _loss_sentence(path: Path, losses: list[SampleLoss]) -> str:
+    known = [x.count for x in losses if x.count is not None]
+    total = sum(known)
+    spans = []
+    for x in losses[:3]:
+        a = "the start" if x.after_s is None else f"{x.after_s:.3f} s"
+        b = "the end" if x.before_s is None else f"{x.before_s:.3f} s"
+        spans.append(f"between {a} and {b}")
+    more = f" and {len(losses) - 3} more stretches" if len(losses) > 3 else ""
+    return (
+        f"{path} is damaged: {total} sample{'s' if total != 1 else ''} "
+        f"({', '.join(spans)}{more}) could not be read and are left out; every other sample "
+        "was read and checked."
     )
