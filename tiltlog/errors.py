@@ -1,8 +1,9 @@
 """Every error tiltlog reports to the user, one class per kind of failure.
 
 Each is raised with a whole sentence that says what went wrong and what to do; the CLI prints
-that sentence and exits with ``exit_code`` (1), with no traceback. Catch a kind (``PortError``,
-``RecordingError`` …) where a caller can do something about it, ``TiltlogError`` at the boundary.
+that sentence and exits with ``exit_code`` (1; 130 or 143 for ``Stopped``), with no traceback.
+Catch a kind (``PortError``, ``RecordingError`` …) where a caller can do something about it,
+``TiltlogError`` at the boundary.
 """
 
 
@@ -10,6 +11,30 @@ class TiltlogError(Exception):
     """Base of every error tiltlog reports to the user as one plain sentence."""
 
     exit_code = 1
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread by the command line's handler (tiltlog.cli.app) as
+    Python raises KeyboardInterrupt on Ctrl-C. A BaseException, like KeyboardInterrupt, so
+    that no ``except Exception`` takes it for an ordinary failure and carries on."""
+
+
+class Stopped(TiltlogError):
+    """Ctrl-C or SIGTERM stopped a command before it was done: "Stopped by Ctrl-C; …" says
+    what was and was not kept. Exit code 130 for Ctrl-C and 143 for SIGTERM (128 + the
+    signal's number), as a shell reports a process those signals ended."""
+
+    def __init__(self, by: str, what: str) -> None:
+        super().__init__(f"Stopped by {by}; {what}")
+        self.by = by
+        self.exit_code = 143 if by == "SIGTERM" else 130
+
+    @staticmethod
+    def signal_of(interruption: BaseException) -> str:
+        """What a KeyboardInterrupt, Terminated or Stopped stands for: "Ctrl-C" or "SIGTERM"."""
+        if isinstance(interruption, Stopped):
+            return interruption.by
+        return "SIGTERM" if isinstance(interruption, Terminated) else "Ctrl-C"
 
 
 class ConfigError(TiltlogError):

@@ -3,9 +3,10 @@
 Every command that writes a file (record, simulate, replay -o/--csv, export, demo) checks its
 output here first, before any work: the folder must exist, a file there is only replaced with
 --force, and an output is never one of the command's inputs, --force or not. Outputs that are
-written after the work is done (replayed MCAP, CSV) go to a temporary file beside the target
-and are renamed onto it only when complete, so a failure or Ctrl-C never leaves half a file
-where a complete one, or nothing, was.
+written after the work is done (replayed MCAP, CSV) and simulated recordings go to a temporary
+file beside the target and are renamed onto it only when complete, so a failure, Ctrl-C or
+SIGTERM never leaves half a file where a complete one, or nothing, was. (`tiltlog record`
+from a board writes its file directly: a crash keeps everything up to the last second.)
 """
 
 from __future__ import annotations
@@ -49,14 +50,14 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 @contextlib.contextmanager
-def atomic_output(path: Path, *, force: bool = False) -> Iterator[BinaryIO]:
-    """A binary file to write `path` through: a temporary file beside it, renamed onto it when
-    the block ends normally, removed when it raises (also on Ctrl-C)."""
+def atomic_path(path: Path, *, force: bool = False) -> Iterator[Path]:
+    """A temporary path beside `path`, for a writer that opens its file itself (a simulated
+    recording): renamed onto `path` when the block ends normally, removed when it raises (also
+    on Ctrl-C and SIGTERM), so `path` is left as it was."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         try:
-            with tmp.open("wb") as out:
-                yield out
+            yield tmp
             if path.exists() and not force:  # created by someone else while we wrote
                 raise OutputError(f"{path} already exists; choose another name, or add --force.")
             os.replace(tmp, path)
@@ -68,3 +69,11 @@ def atomic_output(path: Path, *, force: bool = False) -> Iterator[BinaryIO]:
             raise OutputError(f"Writing {path} failed: {err.strerror or err}.") from err
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path, *, force: bool = False) -> Iterator[BinaryIO]:
+    """A binary file to write `path` through: a temporary file beside it, renamed onto it when
+    the block ends normally, removed when it raises (also on Ctrl-C)."""
+    with atomic_path(path, force=force) as tmp, tmp.open("wb") as out:
+        yield out

@@ -137,6 +137,10 @@ class LiveState:
     typed: str = ""  # digits typed so far for a reference-angle marker
 
 
+# The stop reason (RecordResult.stop_reason) of each signal that ends a recording early.
+SIGNAL_STOPS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+
 @dataclass(frozen=True)
 class RecordResult:
     path: Path
@@ -146,6 +150,13 @@ class RecordResult:
     frames_lost: int
     crc_errors: int
     resets: int
+
+    @property
+    def stopped_by_signal(self) -> str | None:
+        """The signal that ended the recording, maybe before its duration ("Ctrl-C" or
+        "SIGTERM"), else None: a caller that needs the whole recording (simulate, demo) must
+        not take it as done."""
+        return self.stop_reason if self.stop_reason in SIGNAL_STOPS.values() else None
 
     def summary(self) -> str:
         rate = self.samples / self.duration_s if self.duration_s > 0 else 0.0
@@ -175,9 +186,9 @@ def _stop_on_signals(stop: _Stop):
     previous = {}
 
     def handler(signum, _frame):
-        stop.request("Ctrl-C" if signum == signal.SIGINT else "SIGTERM")
+        stop.request(SIGNAL_STOPS[signum])
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in SIGNAL_STOPS:
         previous[sig] = signal.signal(sig, handler)
     try:
         yield
@@ -405,10 +416,12 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
         raise Disconnected(
             f"The board disconnected after {result.duration_s:.1f} s; {path} is complete and "
             f"holds all {result.samples} samples received. Check the cable and record again."
-        )
+        ) from failure  # (the failure itself, for a caller that discards the file: simulate)
     if failure is not None:
         # The same kind of failure, now saying that what was received is kept.
-        raise type(failure)(f"{failure} {path} keeps the {result.samples} samples received.")
+        raise type(failure)(
+            f"{failure} {path} keeps the {result.samples} samples received."
+        ) from failure
     return result
 
 

@@ -3,16 +3,21 @@ figures checked against the study's metric computed independently from the CSV i
 
 from __future__ import annotations
 
+import errno
 import json
 import re
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from tests.helpers.cli import assert_one_sentence_error, run
+from tests.helpers.cli import TILTLOG, assert_one_sentence_error, run
 from tests.helpers.realclients import check_mcap
+from tests.helpers.recordings import wait_for
 from tiltlog.experiments import Experiment
 
 
@@ -78,3 +83,99 @@ def test_a_second_run_does_not_overwrite_the_folder_without_force(demo):
     before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
     assert_one_sentence_error(run("demo", "--folder", str(folder)), "already holds files")
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+
+
+# ---- stopped part-way, and a folder it cannot write ----
+
+
+def _temporary_of(folder: Path, name: str) -> bool:
+    return folder.is_dir() and any(
+        p.name.startswith(f".{name}.") and p.name.endswith(".tmp") for p in folder.iterdir()
+    )
+
+
+@pytest.mark.parametrize(
+    ("sig", "by", "code"), [(signal.SIGINT, "Ctrl-C", 130), (signal.SIGTERM, "SIGTERM", 143)]
+)
+def test_a_signal_stops_the_demo_and_no_trial_cut_short_is_counted_or_kept(tmp_path, sig, by, code):
+    folder = tmp_path / "out"
+    proc = subprocess.Popen(
+        [*TILTLOG, "demo", "--folder", str(folder), "--trials", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # the first trial done, the second being recorded
+    wait_for(lambda: _temporary_of(folder, "long-trial1.mcap"), "the second trial", timeout=120)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert out == ""  # no table, no comparison with the study
+    assert "Traceback" not in err
+    (line,) = err.splitlines()
+    assert line.startswith(f"tiltlog: Stopped by {by}; the demo's table was not made: ")
+    assert "1 of 5 trials were recorded and replayed whole" in line
+    assert sorted(p.name for p in folder.iterdir()) == ["static-trial1.mcap"]
+    facts = json.loads(run("info", str(folder / "static-trial1.mcap"), "--json").stdout)
+    assert facts["complete"] is True and facts["samples"] > 0
+
+
+def _refuse(monkeypatch, method: str) -> None:
+    def refused(self, *args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, method, refused)
+
+
+@pytest.mark.parametrize(
+    ("method", "fragment"),
+    [
+        ("mkdir", "The demo cannot make its folder tiltlog-demo (Permission denied)"),
+        ("iterdir", "The demo cannot make its folder tiltlog-demo (Permission denied)"),
+    ],
+)
+def test_a_folder_it_cannot_write_is_one_sentence(tmp_path, monkeypatch, capsys, method, fragment):
+    """A read-only working directory: root ignores file modes here, so the refusal a user
+    would meet is made by hand (Path.mkdir, or reading an existing folder, raise EACCES)."""
+    from tiltlog.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    if method == "iterdir":
+        (tmp_path / "tiltlog-demo").mkdir()
+    _refuse(monkeypatch, method)
+    monkeypatch.setattr(sys, "argv", ["tiltlog", "demo", "--trials", "1"])
+    with pytest.raises(SystemExit) as exited:
+        main()
+    assert exited.value.code == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    (line,) = captured.err.splitlines()
+    assert line.startswith("tiltlog: ") and fragment in line and "--folder" in line
+
+
+def test_files_it_cannot_write_in_its_folder_are_one_sentence_naming_them(
+    tmp_path, monkeypatch, capsys
+):
+    """Files refused in the folder (as on a read-only one): the sentence names the recording,
+    not the temporary file it was being written through."""
+    from tiltlog.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    real_open = Path.open
+
+    def refused(self, mode="r", *args, **kwargs):
+        if "w" in mode and self.parent.name == "tiltlog-demo":
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return real_open(self, mode, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "open", refused)
+    monkeypatch.setattr(sys, "argv", ["tiltlog", "demo", "--trials", "1"])
+    with pytest.raises(SystemExit) as exited:
+        main()
+    assert exited.value.code == 1
+    (line,) = capsys.readouterr().err.splitlines()
+    target = Path("tiltlog-demo") / "static-trial1.mcap"
+    assert line == (
+        f"tiltlog: {target} cannot be written: Permission denied; choose a folder you can write to."
+    )
+    assert list((tmp_path / "tiltlog-demo").iterdir()) == []

@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import inspect
 import os
 import subprocess
 import sys
+import time
 import tty
 
 import pytest
 
 from tests.firmware import fakes
+from tests.helpers.cli import assert_one_sentence_error, run
 from tiltlog.cli import firmware_install as fi
 from tiltlog.errors import TiltlogError
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.firmware import firmware_dir, main
+from tiltlog.sim.pty_bridge import PtyBridge
 
 
 class Recorder:
@@ -44,6 +50,7 @@ def test_install_runs_one_mpremote_session_copying_every_file_then_reset():
         "reset",
     ]
     assert kwargs["capture_output"] and not kwargs["check"]
+    assert kwargs["timeout"] == fi.TIMEOUT_S == 20
     assert cmd[-4].endswith("main.py")  # copied last
 
 
@@ -125,3 +132,56 @@ def test_release_board_writes_the_exit_frame_to_a_real_serial_device():
 
 def test_release_board_is_best_effort_on_a_port_pyserial_cannot_open():
     assert fi.release_board("/dev/definitely-not-a-board", settle_s=0) is False
+
+
+# ---- a board that does not answer: the real mpremote, on a real pty ----
+
+
+class SilentPty:
+    """A raw pty nobody answers on: a port that opens and then says nothing."""
+
+    def __enter__(self) -> str:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        return os.ttyname(self.slave)
+
+    def __exit__(self, *exc) -> None:
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def _simulated_board():
+    """tiltlog's own simulated board: it leaves its loop for the REPL banner on CMD_EXIT, but
+    never answers mpremote's raw-REPL handshake."""
+    return PtyBridge.from_url("sim://static?speed=realtime")
+
+
+@pytest.mark.parametrize(
+    "board", [SilentPty, _simulated_board], ids=["silent pty", "simulated board pty"]
+)
+def test_a_board_that_does_not_answer_is_given_up_on_in_one_sentence(board):
+    # mpremote itself would wait for ever here (it reads a pty with no timeout)
+    assert importlib.util.find_spec("mpremote"), "the test extra installs mpremote"
+    with board() as opened:
+        path = opened if isinstance(opened, str) else opened.path
+        started = time.monotonic()
+        done = run("firmware", "install", "--port", path, "--timeout", "2", timeout=60)
+        took = time.monotonic() - started
+    assert_one_sentence_error(
+        done, f"The board on {path} did not answer mpremote within 2 s", "--timeout"
+    )
+    assert took < 15
+
+
+def test_the_default_time_limit_is_in_the_help_and_is_the_librarys():
+    done = run("firmware", "install", "--help")
+    assert done.returncode == 0, done.stderr
+    assert "--timeout" in done.stdout and "20 by default" in " ".join(done.stdout.split())
+    command = importlib.import_module("tiltlog.cli.app").firmware_install
+    default = inspect.signature(command).parameters["timeout"].default
+    assert default == fi.TIMEOUT_S
+
+
+def test_a_time_limit_that_is_not_positive_is_refused():
+    with pytest.raises(fi.ConfigError, match="--timeout must be a positive"):
+        fi.install("/dev/ttyACM0", run=Recorder(), mpremote=["mpremote"], timeout_s=0)

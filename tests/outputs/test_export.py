@@ -270,7 +270,9 @@ def test_bad_inputs_and_outputs_get_one_sentence(recording, tmp_path):
     with foreign.open("wb") as f, McapWriter(f) as w:
         ch = w.add_channel("/camera", "json", w.add_schema("x", "jsonschema", b"{}"))
         w.add_message(ch, 1, b"{}", 1)
-    with pytest.raises(RecordingError, match="has no /imu/frames topic; it is not a tiltlog recording"):
+    with pytest.raises(
+        RecordingError, match="has no /imu/frames topic; it is not a tiltlog recording"
+    ):
         export_csv(foreign, tmp_path / "a.csv")
     with pytest.raises(OutputError, match=r"folder .*nowhere does not exist"):
         export_csv(path, tmp_path / "nowhere" / "a.csv")

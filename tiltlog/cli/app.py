@@ -1,23 +1,44 @@
 """The tiltlog command line: thin typer commands that parse options and call library code.
 
 Heavy imports (numpy, pandas, mcap, serial) happen inside the commands that use them, so
-`tiltlog --help` starts fast. Every TiltlogError becomes one sentence on stderr and exit code 1;
-Ctrl-C becomes exit code 130 after the command has finished what it must (the recording file).
+`tiltlog --help` starts fast. Every TiltlogError becomes one sentence on stderr and exit code 1.
+Ctrl-C and SIGTERM stop a command after it has finished what it must (the recording file, the
+removal of a half-written output): one sentence, "Stopped by Ctrl-C; …", and exit code 130 or
+143, as a shell reports a process those signals ended. (`tiltlog record` takes both as the end
+of the recording: it finishes the file, prints its summary and exits 0.)
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperGroup
 
-from tiltlog.errors import TiltlogError
+from tiltlog.errors import Stopped, Terminated, TiltlogError
 from tiltlog.experiments import Experiment
+
+# What a signal that stops a command says when the command has nothing more particular to say.
+STOPPED = "the command did not finish, and no output file was left half-written."
+
+
+class _Commands(TyperGroup):
+    """The commands, with Ctrl-C and SIGTERM made a Stopped sentence: typer itself turns a
+    KeyboardInterrupt into a silent exit (0.28) or "Aborted!" and exit 1 (0.15)."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except (KeyboardInterrupt, Terminated) as err:
+            raise Stopped(Stopped.signal_of(err), STOPPED) from None
+
 
 app = typer.Typer(
     name="tiltlog",
+    cls=_Commands,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -365,26 +386,50 @@ def demo(
 def firmware_install(
     port: Annotated[str, typer.Option("--port", "-p", help="The board's serial port.")],
     dry_run: Annotated[bool, typer.Option(help="Print the mpremote commands only.")] = False,
+    timeout: Annotated[
+        float,
+        typer.Option(
+            help="Seconds to give mpremote for the whole copy before saying the board did not "
+            "answer (mpremote itself would wait for ever)."
+        ),
+    ] = 20.0,
 ) -> None:
-    """Copy the tiltlog firmware onto a MicroPython board with mpremote."""
+    """Copy the tiltlog firmware onto a MicroPython board with mpremote.
+
+    A board that does not answer (not running MicroPython, the wrong port) is given up on after
+    --timeout seconds, 20 by default: the copy itself takes a few.
+    """
     from tiltlog.cli.firmware_install import install, planned_command
 
     if dry_run:
         typer.echo(planned_command(port))
         return
-    copied = install(port)
+    copied = install(port, timeout_s=timeout)
     typer.echo(f"Copied {', '.join(copied)} to {port}; the board restarts into tiltlog.")
 
 
+def _terminate(_signum, _frame) -> None:
+    """SIGTERM raises Terminated, as Ctrl-C raises KeyboardInterrupt, so that the command's
+    cleanup runs (a temporary output removed) and it ends with a sentence. A second SIGTERM
+    ends the process at once."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise Terminated
+
+
 def main() -> None:
+    # (tiltlog record puts its own handler in place while it records, and this one back after)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         app()
     except TiltlogError as err:
         typer.echo(f"tiltlog: {err}", err=True)
         sys.exit(err.exit_code)
-    except KeyboardInterrupt:
-        typer.echo("tiltlog: interrupted.", err=True)
-        sys.exit(130)
+    except (KeyboardInterrupt, Terminated) as err:  # before or after a command
+        stopped = Stopped(Stopped.signal_of(err), STOPPED)
+        typer.echo(f"tiltlog: {stopped}", err=True)
+        sys.exit(stopped.exit_code)
+    finally:
+        signal.signal(signal.SIGTERM, previous)  # (for a caller in the same process: tests)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,10 @@ Each trial is recorded through the same path as a real board (sim:// port → de
 recorder), replayed with the default filter, and summarised in the study's form beside the
 study's own numbers. The folder it names keeps the recordings, a CSV of one trial (for R) and a
 replayed MCAP (for Foxglove).
+
+Every trial counts whole or not at all: a recording cut short by Ctrl-C or SIGTERM is not kept
+(tiltlog.cli.simulate), and the demo stops there, saying so, rather than compare a part of a
+trial with the study.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from tiltlog.errors import ConfigError, OutputError
+from tiltlog.errors import ConfigError, OutputError, Stopped, Terminated
 from tiltlog.experiments import Experiment
 from tiltlog.outputs.progress import progress
 from tiltlog.outputs.report import format_results
@@ -80,34 +84,60 @@ def run_demo(
     if trials < 1:
         raise ConfigError(f"--trials must be 1 or more, not {trials}.")
     folder = Path(folder)
-    if folder.exists() and any(folder.iterdir()) and not force:
-        raise OutputError(
-            f"{folder} already holds files; choose another folder or add --force to "
-            "overwrite the demo's files there."
-        )
-    folder.mkdir(parents=True, exist_ok=True)
+    _make_folder(folder, force=force)
     show = sys.stderr.isatty() if show_progress is None else show_progress
-    results = []
-    with progress(
-        "demo: simulate, record, replay", total=len(Experiment.study()) * trials, enabled=show
-    ) as step:
-        for experiment in Experiment.study():
-            for trial in range(1, trials + 1):
-                path = folder / f"{experiment}-trial{trial}.mcap"
-                # A different seed per trial, as three real trials differ.
-                simulate_to_file(
-                    experiment.value,
-                    path,
-                    options={"seed": str(trial)},
-                    force=True,
-                    trial=trial,
-                    note="tiltlog demo",
-                )
-                results.append(replay_recording(prepare(open_recording(path)), ReplayOptions()))
-                step()
-    csv = folder / "static-trial1.csv"
-    export_csv(folder / "static-trial1.mcap", csv, options=ExportOptions(force=True))
-    replayed = folder / "wheel-trial1-replay.mcap"
-    wheel = next(r for r in results if r.experiment == Experiment.WHEEL and r.trial == 1)
-    write_replay_mcap(open_recording(folder / "wheel-trial1.mcap"), wheel, replayed, force=True)
-    return DemoResult(folder, tuple(results), csv, replayed)
+    total = len(Experiment.study()) * trials
+    results: list[TrialResult] = []
+    try:
+        with progress("demo: simulate, record, replay", total=total, enabled=show) as step:
+            for experiment in Experiment.study():
+                for trial in range(1, trials + 1):
+                    path = folder / f"{experiment}-trial{trial}.mcap"
+                    # A different seed per trial, as three real trials differ. A trial cut
+                    # short raises Stopped and is not kept.
+                    simulate_to_file(
+                        experiment.value,
+                        path,
+                        options={"seed": str(trial)},
+                        force=True,
+                        trial=trial,
+                        note="tiltlog demo",
+                    )
+                    replayed = replay_recording(prepare(open_recording(path)), ReplayOptions())
+                    results.append(replayed)
+                    step()
+        csv = folder / "static-trial1.csv"
+        export_csv(folder / "static-trial1.mcap", csv, options=ExportOptions(force=True))
+        replayed_path = folder / "wheel-trial1-replay.mcap"
+        wheel = next(r for r in results if r.experiment == Experiment.WHEEL and r.trial == 1)
+        recording = open_recording(folder / "wheel-trial1.mcap")
+        write_replay_mcap(recording, wheel, replayed_path, force=True)
+    except (Stopped, KeyboardInterrupt, Terminated) as err:
+        raise Stopped(
+            Stopped.signal_of(err),
+            f"the demo's table was not made: {len(results)} of {total} trials were recorded "
+            f"and replayed whole (their recordings are in {folder}/; none cut short was kept).",
+        ) from None
+    except OSError as err:  # the folder, its files: anything else is a TiltlogError already
+        raise OutputError(
+            f"The demo cannot write in {folder} ({err.strerror or err}); give --folder a "
+            "folder you can write to."
+        ) from err
+    return DemoResult(folder, tuple(results), csv, replayed_path)
+
+
+def _make_folder(folder: Path, *, force: bool) -> None:
+    """The demo's folder, made if missing: an OutputError if it holds files (without --force)
+    or cannot be made or read."""
+    try:
+        if folder.exists() and any(folder.iterdir()) and not force:
+            raise OutputError(
+                f"{folder} already holds files; choose another folder or add --force to "
+                "overwrite the demo's files there."
+            )
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(
+            f"The demo cannot make its folder {folder} ({err.strerror or err}); run it where "
+            "you can write, or give --folder a folder you can write to."
+        ) from err

@@ -4,6 +4,11 @@ The board's REPL is busy while the tiltlog loop streams (Ctrl-C is turned off, s
 docs/protocol.md), so install first sends CMD_EXIT over the port to hand it back, then runs
 mpremote: one session that copies every firmware file to the board's root and resets it, so
 the new main.py starts.
+
+mpremote waits without end for a device that never answers its raw-REPL handshake (on a pty
+it reads with no timeout at all), so install gives it a time limit, TIMEOUT_S by default: long
+enough for the copy (a few seconds on an RP2040), short enough to say soon that the board did
+not answer.
 """
 
 from __future__ import annotations
@@ -16,13 +21,14 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from tiltlog.errors import FirmwareInstallError
+from tiltlog.errors import ConfigError, FirmwareInstallError, Stopped, Terminated
 from tiltlog.firmware import firmware_dir
 
 # What the board needs, in the order it is copied; main.py last, so a board reset half-way
 # never starts a main.py whose modules are missing.
 FIRMWARE_FILES = ("binary_protocol.py", "config.py", "mpu6050.py", "kalman.py", "main.py")
 MPREMOTE_HINT = "pip install mpremote"
+TIMEOUT_S = 20.0  # the whole mpremote session: connect, copy every file, reset
 
 
 def find_mpremote() -> list[str]:
@@ -97,17 +103,35 @@ def install(
     release: bool = True,
     run: Callable[..., subprocess.CompletedProcess] = subprocess.run,
     mpremote: Sequence[str] | None = None,
+    timeout_s: float = TIMEOUT_S,
 ) -> list[str]:
     """Copy the firmware to the board on `port` (a device path or an mpremote shortcut).
 
     Returns the names of the files copied. Raises FirmwareInstallError with mpremote's own
-    message when it fails.
+    message when it fails, or saying the board did not answer when mpremote has not finished
+    within `timeout_s` (it is then stopped).
     """
+    if not timeout_s > 0:
+        raise ConfigError(f"--timeout must be a positive number of seconds, not {timeout_s:g}.")
     files = firmware_files(source)
     command = install_command(port, files, mpremote or find_mpremote(), reset=reset)
     if release:
         release_board(port)
-    proc = run(command, capture_output=True, text=True, check=False)
+    try:
+        proc = run(command, capture_output=True, text=True, check=False, timeout=timeout_s)
+    except subprocess.TimeoutExpired:  # (run has killed mpremote)
+        raise FirmwareInstallError(
+            f"The board on {port} did not answer mpremote within {timeout_s:g} s, so the "
+            "firmware was not copied (or only part of it): check that it is a MicroPython "
+            "board on that port (tiltlog ports), unplug it and plug it in again, then run "
+            "tiltlog firmware install again (--timeout gives it longer)."
+        ) from None
+    except (KeyboardInterrupt, Terminated) as err:  # (run has killed mpremote)
+        raise Stopped(
+            Stopped.signal_of(err),
+            f"the copy to {port} was cut short, so the board may hold only part of the "
+            f"firmware: run tiltlog firmware install --port {port} again.",
+        ) from None
     if proc.returncode != 0:
         detail = (proc.stderr or proc.stdout or "").strip().splitlines()
         raise FirmwareInstallError(

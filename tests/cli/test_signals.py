@@ -1,0 +1,79 @@
+"""Ctrl-C and SIGTERM stop a long command (here a replay sweep) with one sentence and exit code
+130 or 143, the command's cleanup done: no -o output half-written, no temporary file left.
+(`tiltlog record` takes both as the end of its recording: tests/test_record_process.py.)"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tests.helpers.cli import TILTLOG, run
+from tests.helpers.recordings import wait_for
+
+SWEEP = ["--q", "1e-4:1e-2:30log", "--r", "0.003:0.3:10log"]  # 300 configurations
+
+
+@pytest.fixture(scope="module")
+def long_recording(tmp_path_factory) -> Path:
+    """20 s at 1 kHz: a 300-configuration sweep over it takes several seconds, and writing its
+    replayed MCAP many more."""
+    path = tmp_path_factory.mktemp("signals") / "long.mcap"
+    done = run("simulate", "long", "-o", str(path), "--rate", "1000", "--duration", "20")
+    assert done.returncode == 0, done.stderr
+    return path
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _temporary_in(folder: Path) -> bool:
+    return any(p.name.startswith(".") and p.name.endswith(".tmp") for p in folder.iterdir())
+
+
+def _start_replay(recording: Path, output: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [*TILTLOG, "replay", str(recording), *SWEEP, "-o", str(output)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _assert_stopped(proc: subprocess.Popen, by: str, code: int, output: Path) -> None:
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, (proc.returncode, err)
+    assert out == "" and "Traceback" not in err
+    (line,) = err.splitlines()
+    assert line == (
+        f"tiltlog: Stopped by {by}; the command did not finish, and no output file was left "
+        "half-written."
+    )
+    assert not output.exists()
+    assert not _temporary_in(output.parent)
+
+
+@pytest.mark.parametrize(
+    ("sig", "by", "code"), [(signal.SIGTERM, "SIGTERM", 143), (signal.SIGINT, "Ctrl-C", 130)]
+)
+def test_a_signal_during_the_sweep_is_one_sentence(long_recording, tmp_path, sig, by, code):
+    output = tmp_path / "sweep.mcap"
+    proc = _start_replay(long_recording, output)
+    # working: past its start-up (imports, reading the file), into the filters
+    wait_for(lambda: _cpu_seconds(proc.pid) > 3.0, "the replay to be working", timeout=120)
+    assert proc.poll() is None and not output.exists()
+    proc.send_signal(sig)
+    _assert_stopped(proc, by, code, output)
+
+
+def test_sigterm_while_the_output_is_written_leaves_neither_half(long_recording, tmp_path):
+    output = tmp_path / "sweep.mcap"
+    proc = _start_replay(long_recording, output)
+    wait_for(lambda: _temporary_in(tmp_path), "the replayed MCAP to be written", timeout=300)
+    proc.send_signal(signal.SIGTERM)
+    _assert_stopped(proc, "SIGTERM", 143, output)
