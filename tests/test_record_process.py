@@ -15,6 +15,7 @@ import pytest
 import serial
 
 from tests.helpers.cli import assert_one_sentence_error
+from tests.helpers.cli import run as cli_run
 from tests.helpers.recordings import assert_judged_complete, recorded_frames, served, wait_for
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording.reader import open_recording
@@ -222,3 +223,25 @@ def test_a_full_disk_stops_with_one_sentence_and_keeps_what_fit(tmp_path):
         assert len(rec.load_samples()) > 1000  # every chunk that fit is readable
     finally:
         subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_a_recording_stopped_before_its_duration_says_so_wherever_it_is_read(tmp_path):
+    """Ctrl-C at a few seconds of a 60 s recording: the file is whole, and info, replay and
+    export say it is shorter than asked for (the demo refuses such a trial outright)."""
+    path = tmp_path / "short.mcap"
+    with served("sim://static?rate=1000&speed=max&seed=2") as (bridge, _tee):
+        proc = start(bridge.path, path, "--duration", "60")
+        wait_for(lambda: path.exists() and path.stat().st_size > 300_000, "the file to grow")
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    rec = open_recording(path)
+    assert rec.link_summary["stopped_by"] == "Ctrl-C"
+    duration = float(rec.link_summary["duration_s"])
+    assert duration < 60
+    expected = f"was stopped by Ctrl-C after {duration:.1f} s of the 60 s asked for"
+    assert [p for p in rec.problems() if expected in p]
+    for command in (["info"], ["replay"], ["export", "--csv", str(tmp_path / "s.csv")]):
+        done = cli_run(command[0], str(path), *command[1:])
+        assert done.returncode == 0, done.stderr
+        assert expected in done.stdout + done.stderr

@@ -398,7 +398,11 @@ def _record(port, path, session, options, display, keys) -> RecordResult:
                 with contextlib.suppress(TiltlogError):
                     link.send(link.commands.stop())
             link.finish(stream_ended=isinstance(failure, Disconnected))
-            writer.close(link.decoder.stats)
+            writer.close(
+                link.decoder.stats,
+                stopped_by=stop.reason or "the end",
+                requested_s=options.duration_s,
+            )
     if writer.samples_written == 0 and failure is not None:
         path.unlink(missing_ok=True)  # nothing was recorded: leave no empty file behind
         raise failure

@@ -62,6 +62,11 @@ DEVICE_BOOT = "boot"
 DEVICE_AFTER_NS = "applies_after_ns"
 META_SESSION = "tiltlog.session"  # experiment, trial, note, reference angles, host, version …
 META_LINK_SUMMARY = "tiltlog.link_summary"  # final link counters, written at close
+# ... with what ended the recording ("the duration", "Ctrl-C", "SIGTERM", "the board
+# disconnecting", "the end") and the duration asked for (absent: none), so a recording cut
+# short is never taken for a whole one (tiltlog.replay warns).
+LINK_STOPPED_BY = "stopped_by"
+LINK_REQUESTED_S = "requested_duration_s"
 # ... and in files written by `tiltlog recover`, three more keys: the file it was recovered
 # from, how many samples it had lost, and one sentence on everything lost.
 LINK_RECOVERED_FROM = "recovered_from"

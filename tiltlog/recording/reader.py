@@ -301,7 +301,27 @@ class Recording:
             )
         if self.scan.cut is not None:
             sentences.append(self._cut_sentence(hint_recover))
+        short = self._cut_short()
+        if short is not None:
+            sentences.append(short)
         return sentences
+
+    def _cut_short(self) -> str | None:
+        """A recording that was asked for a duration and stopped before it (Ctrl-C, SIGTERM, a
+        pulled cable): whole on disk, but shorter than planned, which must be said."""
+        stopped_by = self.link_summary.get(layout.LINK_STOPPED_BY)
+        requested = self.link_summary.get(layout.LINK_REQUESTED_S)
+        if requested is None or stopped_by in (None, "the duration", "the end"):
+            return None
+        duration = self.link_summary.get("duration_s", "?")
+        try:
+            duration = f"{float(duration):.1f}"
+        except ValueError:
+            pass
+        return (
+            f"{self.path} was stopped by {stopped_by} after {duration} s of the "
+            f"{float(requested):g} s asked for: it is shorter than planned."
+        )
 
     def _recovered_note(self) -> tuple[str, int] | None:
         """(sentence, samples lost) for a file written by tiltlog recover."""

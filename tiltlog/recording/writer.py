@@ -54,13 +54,23 @@ LINK_COUNTERS = (
 )  # fmt: skip  (the /link topic, once a second)
 
 
-def link_summary(stats: LinkStats, samples: int, duration_s: float) -> dict[str, str]:
+def link_summary(
+    stats: LinkStats,
+    samples: int,
+    duration_s: float,
+    stopped_by: str | None = None,
+    requested_s: float | None = None,
+) -> dict[str, str]:
     """The link counters as the tiltlog.link_summary metadata record (all text)."""
     summary = {
         "samples": str(samples),
         "duration_s": repr(duration_s),  # device time from the first to the last sample
         "loss_percent": f"{stats.loss_percent:.4f}",
     }
+    if stopped_by is not None:
+        summary[layout.LINK_STOPPED_BY] = stopped_by
+    if requested_s is not None:
+        summary[layout.LINK_REQUESTED_S] = repr(float(requested_s))
     summary.update((name, str(getattr(stats, name))) for name in SUMMARY_COUNTERS)
     return summary
 
@@ -412,7 +422,15 @@ class RecordingWriter:
         except OSError as err:
             raise _write_error(self.path, err) from err
 
-    def close(self, stats: LinkStats | None = None) -> None:
+    def close(
+        self,
+        stats: LinkStats | None = None,
+        *,
+        stopped_by: str | None = None,
+        requested_s: float | None = None,
+    ) -> None:
+        """Finishes the file; ``stopped_by`` and ``requested_s`` (what ended the recording,
+        the duration asked for) go into the link summary with the counters."""
         if self._closed:
             return
         self._closed = True
@@ -423,7 +441,9 @@ class RecordingWriter:
             if stats is not None:
                 self._mcap.add_metadata(
                     layout.META_LINK_SUMMARY,
-                    link_summary(stats, self.samples_written, self.duration_s),
+                    link_summary(
+                        stats, self.samples_written, self.duration_s, stopped_by, requested_s
+                    ),
                 )
             self._mcap.finish()
         except OSError as err:
