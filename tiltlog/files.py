@@ -37,9 +37,18 @@ def check_output_path(
         raise OutputError(
             f"The folder {path.parent} does not exist; create it first or choose another path."
         )
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise _unwritable(path)
     if path.exists() and not force:
         raise OutputError(f"{path} already exists; choose another name, or add --force.")
     return path
+
+
+def _unwritable(path: Path) -> OutputError:
+    return OutputError(
+        f"{path} cannot be written: the folder {path.parent} is read-only for you; choose a "
+        "folder you can write to."
+    )
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -66,6 +75,8 @@ def atomic_path(path: Path, *, force: bool = False) -> Iterator[Path]:
                 raise DiskFullError(
                     f"The disk is full; {path} was not written. Free some space and try again."
                 ) from err
+            if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+                raise _unwritable(path) from err
             raise OutputError(f"Writing {path} failed: {err.strerror or err}.") from err
     finally:
         tmp.unlink(missing_ok=True)

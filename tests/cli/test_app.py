@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -164,3 +166,36 @@ def test_a_truncated_recording_is_recovered_not_refused(recording, tmp_path):
     done = run("info", str(cut))
     assert done.returncode == 0, done.stderr
     assert "was never finished" in done.stdout and "tiltlog recover" in done.stdout
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["replay", "{rec}", "--csv", "{ro}/a.csv"],
+        ["replay", "{rec}", "-o", "{ro}/a.mcap"],
+        ["export", "{rec}", "--csv", "{ro}/a.csv"],
+        ["recover", "{rec}", "-o", "{ro}/a.mcap"],
+        ["simulate", "static", "-o", "{ro}/a.mcap"],
+    ],
+)
+def test_a_read_only_folder_is_one_sentence_before_any_work(command, recording, tmp_path):
+    """A folder made read-only, and the command run without the capabilities that let root
+    ignore file modes (setpriv, as in tests/test_record_process.py): one sentence that says
+    what to do, and nothing written."""
+    setpriv = shutil.which("setpriv")
+    assert setpriv, "setpriv (util-linux) is needed to drop root's file-mode override"
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    args = [a.format(rec=recording, ro=ro) for a in command]
+    done = subprocess.run(
+        [setpriv, "--bounding-set=-dac_override,-dac_read_search", "--", sys.executable]
+        + ["-m", "tiltlog", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env=dict(os.environ, COLUMNS="120"),
+    )
+    assert_one_sentence_error(done, "is read-only for you", "choose a folder you can write to")
+    assert list(ro.iterdir()) == []
