@@ -28,6 +28,7 @@ from tiltlog.firmware import binary_protocol as bp
 from tiltlog.record import RecordOptions, record_session
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
+from tiltlog.recording.writer import SUMMARY_COUNTERS
 from tiltlog.sim.device import SimulatedDevice
 from tiltlog.sim.pty_bridge import PtyBridge
 from tiltlog.sim.url import parse_sim_url
@@ -121,7 +122,8 @@ def test_faults_cost_exactly_what_they_destroy(tmp_path, faults, injected):
 
     # The link summary: the faults injected, mapped as docs/simulator.md says.
     summary = open_recording(path).link_summary
-    figures = {k: int(summary[k]) for k in summary if k not in ("duration_s", "loss_percent")}
+    figures = {k: int(summary[k]) for k in ("samples", *SUMMARY_COUNTERS)}
+    assert summary[layout.LINK_STOPPED_BY] == "the board disconnecting"
     # pyserial flushes the input when it opens the port: the boot HELLO the board sent before
     # (and a fault that came with it) never reaches the recorder. Nothing else is missing.
     flushed = b"".join(tee.chunks)[: tee.delivered - figures["bytes_received"]]
