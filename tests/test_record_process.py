@@ -16,7 +16,13 @@ import serial
 
 from tests.helpers.cli import assert_one_sentence_error
 from tests.helpers.cli import run as cli_run
-from tests.helpers.recordings import assert_judged_complete, recorded_frames, served, wait_for
+from tests.helpers.recordings import (
+    assert_judged_complete,
+    full_disk_soon,
+    recorded_frames,
+    served,
+    wait_for,
+)
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording.reader import open_recording
 
@@ -204,16 +210,7 @@ def test_a_board_with_a_newer_protocol_asks_for_an_upgrade(tmp_path):
 def test_a_full_disk_stops_with_one_sentence_and_keeps_what_fit(tmp_path):
     """A real ENOSPC: a 512 KiB tmpfs (mounting needs root; this sandbox allows it), filled
     by a realtime 1 kHz board in a few seconds."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert mounted.returncode == 0, f"cannot mount a tmpfs here: {mounted.stderr}"
-    try:
+    with full_disk_soon(tmp_path / "disk") as disk:
         path = disk / "r.mcap"
         with served("sim://static?rate=1000&speed=realtime") as (bridge, _tee):
             done = run(bridge.path, path)
@@ -221,8 +218,6 @@ def test_a_full_disk_stops_with_one_sentence_and_keeps_what_fit(tmp_path):
         rec = open_recording(path)
         assert rec.recovered
         assert len(rec.load_samples()) > 1000  # every chunk that fit is readable
-    finally:
-        subprocess.run(["umount", str(disk)], check=True)
 
 
 def test_a_recording_stopped_before_its_duration_says_so_wherever_it_is_read(tmp_path):

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.cli import TILTLOG, assert_one_sentence_error, run
-from tests.helpers.recordings import wait_for
+from tests.helpers.recordings import full_disk_soon, wait_for
 
 OLD = b"an existing file the user asked to replace"
 
@@ -83,20 +83,9 @@ def test_a_simulated_unplug_part_way_leaves_no_file(tmp_path):
 def test_a_full_disk_part_way_leaves_no_file(tmp_path):
     """A real ENOSPC: a 512 KiB tmpfs (mounting needs root; this sandbox allows it), filled by
     a 1 kHz simulation within a few seconds of it."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert mounted.returncode == 0, f"cannot mount a tmpfs here: {mounted.stderr}"
-    try:
+    with full_disk_soon(tmp_path / "disk") as disk:
         target = disk / "static.mcap"
         done = run("simulate", "static", "-o", str(target), "--rate", "1000", "--duration", "60")
         assert_one_sentence_error(done, f"The disk is full; {target} was not written")
         assert ".tmp" not in done.stderr
         assert list(disk.iterdir()) == []
-    finally:
-        subprocess.run(["umount", str(disk)], check=True)

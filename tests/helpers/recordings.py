@@ -148,3 +148,23 @@ def assert_judged_complete(path: Path, samples: int) -> dict:
     rec = open_recording(path)
     assert not rec.recovered  # the summary section and its indexes are there
     return counts
+
+
+@contextlib.contextmanager
+def full_disk_soon(folder: Path, size: str = "512k"):
+    """A real ENOSPC: a tmpfs of `size` mounted at `folder` (mounting needs root; this sandbox
+    allows it), unmounted afterwards."""
+    import subprocess
+
+    folder.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert mounted.returncode == 0, f"cannot mount a tmpfs here: {mounted.stderr}"
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)
