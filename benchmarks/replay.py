@@ -1,9 +1,9 @@
 """Replay speed, each figure beside a baseline measured in the same run.
 
-(a) load: samples/s from a 1 kHz recording into columns (tiltlog.recording.reader's load_samples,
-    which reads /imu/frames with mcap's own reader, chunk CRCs checked), beside two baselines:
-    the hand-written chunk and Message Index parsing tiltlog used before (kept here, not in the
-    package: it had to be at least 1.5x faster to stay, and was not), and mcap's
+(a) load: samples/s from a 1 kHz recording into columns (tiltlog.recording.reader's load_samples:
+    every /imu/frames chunk's CRC and every frame's CRC-32 checked, tiltlog.recording.mcap_scan),
+    beside two baselines: an unchecked hand-written chunk and Message Index parser that
+    decompresses on all cores (the floor the checks cost against), and mcap's
     iter_messages(topics=["/imu"]) with json.loads per message (the per-sample JSON topic).
     Target >= 1 M samples/s.
 (b) filter: ns per sample-configuration for 1 and 100 configurations (tiltlog.kalman, the
@@ -42,10 +42,10 @@ from tiltlog.wire.columns import Samples  # noqa: E402
 
 
 def handwritten_load(path: Path) -> int:
-    """The removed reader: from the summary's chunk index, seek to each /imu/frames chunk and
-    its Message Index, decompress the chunks on all cores, parse just those messages. The rest
-    is tiltlog's own: open_recording (summary, metadata) and the columns built from the
-    messages."""
+    """The unchecked floor (no CRC checked): from the summary's chunk index, seek to each
+    /imu/frames chunk and its Message Index, decompress the chunks on all cores, parse just
+    those messages. The rest is tiltlog's own: open_recording (summary, metadata) and the
+    columns built from the messages."""
     from concurrent.futures import ThreadPoolExecutor
 
     import zstandard
@@ -112,9 +112,9 @@ def bench_load(folder: Path, minutes: float) -> None:
     theirs = time.perf_counter() - start
     print(f"    tiltlog open_recording().load_samples()  {n / ours / 1e6:8.2f} M samples/s "
           f"({ours * 1e3:.0f} ms, best of 5)")  # fmt: skip
-    print(f"    hand-written index parsing (removed)     {n / handwritten / 1e6:8.2f} M samples/s "
-          f"({handwritten * 1e3:.0f} ms, best of 5): {ours / handwritten:.2f}x the speed of "
-          f"mcap's reader (kept only if >= 1.5x)")  # fmt: skip
+    print(f"    unchecked hand-written parsing (floor)   {n / handwritten / 1e6:8.2f} M samples/s "
+          f"({handwritten * 1e3:.0f} ms, best of 5): the checks cost "
+          f"{ours / handwritten:.2f}x its time")  # fmt: skip
     print(f"    mcap iter_messages('/imu') + json.loads  {n / theirs / 1e6:8.3f} M samples/s "
           f"({theirs * 1e3:.0f} ms)")  # fmt: skip
     print(f"    ratio {theirs / ours:.0f}x; target >= 1 M samples/s: "
