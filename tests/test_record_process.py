@@ -7,36 +7,27 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 
 import numpy as np
 import pytest
 import serial
 
-from tests.helpers.cli import assert_one_sentence_error
+from tests.helpers.cli import TILTLOG, assert_one_sentence_error
 from tests.helpers.cli import run as cli_run
 from tests.helpers.recordings import (
     assert_judged_complete,
     full_disk_soon,
+    record_and_kill_9,
     recorded_frames,
     served,
+    start_record,
     wait_for,
 )
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.recording.reader import open_recording
 
-TILTLOG = [sys.executable, "-m", "tiltlog"]
-
-
-def start(port: str, output, *args: str, **popen) -> subprocess.Popen:
-    return subprocess.Popen(
-        [*TILTLOG, "record", "--port", port, "-o", str(output), "--no-live", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        **popen,
-    )
+start = start_record  # (the name every test here uses)
 
 
 def run(port: str, output, *args: str, **popen) -> subprocess.CompletedProcess:
@@ -82,13 +73,7 @@ def test_a_pulled_cable_exits_non_zero_with_one_sentence_and_a_complete_file(tmp
 def test_kill_9_loses_at_most_about_the_last_second(tmp_path):
     rate = 1000
     path = tmp_path / "killed.mcap"
-    with served(f"sim://static?rate={rate}&speed=realtime") as (bridge, tee):
-        proc = start(bridge.path, path)
-        wait_for(lambda: tee.delivered > 3.5 * rate * 56, "3.5 s of streaming")
-        proc.kill()
-        proc.communicate(timeout=30)
-        sent, _ = tee.decoded()
-    assert proc.returncode == -signal.SIGKILL
+    sent = record_and_kill_9(path, 3.5, rate)
     rec = open_recording(path)
     assert rec.recovered  # no summary: read record by record up to the last complete chunk
     got = recorded_frames(path)

@@ -168,3 +168,33 @@ def full_disk_soon(folder: Path, size: str = "512k"):
         yield folder
     finally:
         subprocess.run(["umount", str(folder)], check=True)
+
+
+def start_record(port: str, output, *args: str, **popen):
+    """`tiltlog record --port PORT -o OUTPUT --no-live ARGS` as a real process."""
+    import subprocess
+
+    from tests.helpers.cli import TILTLOG
+
+    return subprocess.Popen(
+        [*TILTLOG, "record", "--port", port, "-o", str(output), "--no-live", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **popen,
+    )
+
+
+def record_and_kill_9(path: Path, seconds: float, rate: int = 1000) -> np.ndarray:
+    """A realtime simulated board recorded by a real `tiltlog record` process, killed with
+    SIGKILL after `seconds` of streaming; returns every SAMPLE frame the board sent."""
+    import signal
+
+    with served(f"sim://static?rate={rate}&speed=realtime") as (bridge, tee):
+        proc = start_record(bridge.path, path)
+        wait_for(lambda: tee.delivered > seconds * rate * 56, f"{seconds:g} s of streaming")
+        proc.kill()
+        proc.communicate(timeout=30)
+        sent, _ = tee.decoded()
+    assert proc.returncode == -signal.SIGKILL
+    return sent

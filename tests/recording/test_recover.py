@@ -4,7 +4,6 @@ complete, indexed file that the official MCAP readers open (mcap's Python reader
 
 from __future__ import annotations
 
-import signal
 import struct
 
 import numpy as np
@@ -14,8 +13,7 @@ from mcap.reader import make_reader
 
 from tests.helpers.cli import assert_one_sentence_error, run
 from tests.helpers.realclients import check_mcap
-from tests.helpers.recordings import recorded_frames, served, wait_for
-from tests.test_record_process import start
+from tests.helpers.recordings import record_and_kill_9, recorded_frames
 from tiltlog.cli.simulate import simulate_to_file
 from tiltlog.recording import layout
 from tiltlog.recording.reader import open_recording
@@ -38,14 +36,8 @@ def recording(tmp_path_factory):
 
 
 def test_a_killed_recording_becomes_one_every_reader_opens(tmp_path):
-    rate = 1000
     killed = tmp_path / "killed.mcap"
-    with served(f"sim://static?rate={rate}&speed=realtime") as (bridge, tee):
-        proc = start(bridge.path, killed)
-        wait_for(lambda: tee.delivered > 2.5 * rate * 56, "2.5 s of streaming")
-        proc.kill()
-        proc.communicate(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
+    record_and_kill_9(killed, 2.5)
     with pytest.raises(McapError):  # what a user of the official reader meets today
         official_messages(killed)
     done = run("info", str(killed))
