@@ -104,6 +104,28 @@ class KalmanConfig:
                     f"Kalman parameter {name} must be a positive finite number, not {value!r}."
                 )
 
+    def matches(self, other: KalmanConfig) -> bool:
+        """The same parameters, to the rounding of a swept grid (same_parameter)."""
+        return all(
+            same_parameter(getattr(self, name), getattr(other, name))
+            for name in ("q_angle", "q_bias", "r_measure")
+        )
+
+    @property
+    def is_default(self) -> bool:
+        """The default configuration, however it was reached: a log sweep's 0.003:0.3:5log
+        gives r_measure 0.03000000000000001, which is the default's 0.03 all the same."""
+        return self.matches(KalmanConfig())
+
+
+# Two parameter values are the same one when they differ only by the rounding of computing a
+# grid (np.geomspace, 3e-3 * 10): far below any difference a filter would show.
+PARAMETER_RTOL = 1e-9
+
+
+def same_parameter(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=PARAMETER_RTOL)
+
 
 @dataclass(frozen=True)
 class KalmanResult:

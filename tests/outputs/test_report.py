@@ -65,3 +65,15 @@ def test_a_sweep_marks_the_default_and_the_best_configuration(same_trial):
     assert any("default" in name and default.replace("kalman[", "kalman ").rstrip("]") in name
                for name in marked), marked  # fmt: skip
     assert len(marked) <= 2
+
+
+def test_a_log_sweep_through_the_default_marks_it(same_trial):
+    """np.geomspace(0.003, 0.3, 5)[2] is 0.03000000000000001: still the default's R."""
+    grid = kalman_grid(None, None, "0.003:0.3:5log")
+    assert grid[2].r_measure != KalmanConfig().r_measure  # the rounding this is about
+    result = replay_recording(prepare(open_recording(same_trial[0])), ReplayOptions(configs=grid))
+    noise = format_results([result]).split("Noise:")[1].split("\n\n")[0]
+    (marked,) = [line for line in noise.splitlines() if "default" in line]
+    assert "r=0.03" in marked
+    assert [c.is_default for c in grid] == [False, False, True, False, False]
+    assert not KalmanConfig(r_measure=0.03 * (1 + 1e-6)).is_default  # a real difference

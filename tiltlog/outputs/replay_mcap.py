@@ -21,7 +21,6 @@ from tiltlog import __version__
 from tiltlog.estimation.baselines import ComplementaryConfig
 from tiltlog.estimation.sweep import config_label
 from tiltlog.files import atomic_output, check_output_path
-from tiltlog.kalman import KalmanConfig
 from tiltlog.outputs.csv_writer import EXACT
 from tiltlog.outputs.export import column_decimals
 from tiltlog.recording import layout, messages
@@ -229,7 +228,7 @@ def config_table(
         if filter_name == "kalman":
             c = result.configs[result.labels.index(name)]
             params = (c.q_angle, c.q_bias, c.r_measure, nan)
-            default, precision = c == KalmanConfig(), options.precision
+            default, precision = c.is_default, options.precision
         else:  # complementary: computed in float64 whatever --float32 says
             params = (nan, nan, nan, options.alpha)
             default, precision = options.alpha == ComplementaryConfig().alpha, "float64"

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from tiltlog.experiments import Experiment
-from tiltlog.kalman import KalmanConfig
 from tiltlog.replay import TrialResult
 
 _SIGNAL_NAMES = {
@@ -66,7 +65,7 @@ def _marks(trials: Sequence[TrialResult], figure) -> dict[str, str]:
         return {}
     marks: dict[str, list[str]] = {}
     for label, config in zip(first.labels, first.configs):
-        if config == KalmanConfig():
+        if config.is_default:
             marks.setdefault(label, []).append("default")
     values = {label: _mean([figure(r, label) for r in trials]) for label in first.labels}
     scored = {label: v for label, v in values.items() if v is not None}
