@@ -7,11 +7,16 @@ configurations (a sweep is one vectorised pass) and, if asked, a complementary f
 metrics the session's experiment calls for. It also re-runs the board's filter in float32 from
 the recording's HELLO and says how closely that reproduces the board's angle.
 
-Pure computation over arrays: no printing, no files written (tiltlog.outputs does that).
+Pure computation over arrays: no printing, no files written (tiltlog.outputs does that). A long
+replay says how far it has got only through an optional callback, ``progress(stage, done,
+total)``: "filtering" counts the filter runs (a sweep's configurations, then each other
+filter), "noise windows" the estimates whose window is chosen, "scoring" each metric of each
+estimate; a few calls per estimate, none per sample.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, ItemsView, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -41,6 +46,9 @@ from tiltlog.wire import units
 from tiltlog.wire.device_info import AXES, DeviceInfo, DeviceSpan
 
 FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (imufusion)
+
+# progress(stage, done, total): see the module docstring (tiltlog.outputs.progress draws it)
+Progress = Callable[[str, float, "float | None"], None]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -187,15 +195,22 @@ def prepare(recording: Recording) -> ReplayInputs:
     )
 
 
-def replay_recording(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> TrialResult:
+def replay_recording(
+    inputs: ReplayInputs,
+    options: ReplayOptions = ReplayOptions(),
+    *,
+    progress: Progress | None = None,
+) -> TrialResult:
     """Runs every estimate and the metrics; see the module docstring."""
     unwrap = unwraps(inputs, options)
-    estimates, labels, bias, bias_series = _estimates(inputs, options, unwrap)
+    estimates, labels, bias, bias_series = _estimates(inputs, options, unwrap, progress)
     configs = options.configs if "kalman" in options.filters else ()
+    choosing = _Stage(progress, "noise windows", len(estimates))
     windows, window_text, warnings = noise_windows(inputs, dict(zip(labels, configs)),
-                                                   estimates, options.score_from_s)  # fmt: skip
+                                                   estimates, options.score_from_s,
+                                                   scored=choosing.advance)  # fmt: skip
     metrics = _metrics(inputs, options, estimates, bias.get(labels[0]) if labels else None,
-                       windows, unwrap)  # fmt: skip
+                       windows, unwrap, progress)  # fmt: skip
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
@@ -272,8 +287,29 @@ def _per_span(inputs: ReplayInputs, estimate) -> np.ndarray:
                            for s in inputs.spans])  # fmt: skip
 
 
+class _Stage:
+    """One stage's calls to a progress callback: done only grows, and ends at total."""
+
+    def __init__(self, progress: Progress | None, name: str, total: int) -> None:
+        self._progress = progress
+        self.name = name
+        self.total = total
+        self.done = 0
+        if progress is not None:
+            progress(name, 0, total)
+
+    def advance(self, n: int = 1) -> None:
+        self.to(self.done + n)
+
+    def to(self, done: int) -> None:
+        done = min(done, self.total)
+        if self._progress is not None and done > self.done:
+            self._progress(self.name, done, self.total)
+        self.done = max(done, self.done)
+
+
 def _estimates(
-    inputs: ReplayInputs, options: ReplayOptions, unwrap: bool
+    inputs: ReplayInputs, options: ReplayOptions, unwrap: bool, progress: Progress | None = None
 ) -> tuple[dict[str, np.ndarray], tuple[str, ...], dict[str, float]]:
     """Every angle series by name (the baselines, then the filters asked for), the Kalman
     labels in config order, and each Kalman label's final bias estimate."""
@@ -289,6 +325,9 @@ def _estimates(
     bias: dict[str, float] = {}
     bias_series: dict[str, np.ndarray] = {}
     configs = options.configs if "kalman" in options.filters else ()
+    others = [name for name in ("ahrs", "complementary") if name in options.filters]
+    # a sweep is one pass (tiltlog.kalman): its configurations are done all at once
+    filtering = _Stage(progress, "filtering", len(configs) + len(others))
     if configs:
         result = run_kalman(inputs, configs, precision=options.precision, unwrap=unwrap,
                             keep_history=True)  # fmt: skip
@@ -297,8 +336,10 @@ def _estimates(
             estimates[label] = np.asarray(result.angle[i], dtype=np.float64)
             bias[label] = float(result.final_bias[i])
             bias_series[label] = np.asarray(result.bias[i], dtype=np.float64)
+        filtering.advance(len(configs))
     if "ahrs" in options.filters:
         estimates["ahrs"] = _ahrs_tilt(inputs, unwrap)
+        filtering.advance()
     if "complementary" in options.filters:
         config = ComplementaryConfig(alpha=options.alpha)
         estimates["complementary"] = _per_span(
@@ -307,6 +348,7 @@ def _estimates(
                                            inputs.gyro_rate[s.lo : s.hi], inputs.dt[s.lo : s.hi],
                                            config, unwrap_output=unwrap),
         )  # fmt: skip
+        filtering.advance()
     return estimates, labels, bias, bias_series
 
 
@@ -318,6 +360,8 @@ def noise_windows(
     kalman: dict[str, KalmanConfig],
     estimates,
     from_s: float | None = None,
+    *,
+    scored: Callable[[], None] | None = None,
 ) -> tuple[dict[str, np.ndarray], str, list[str]]:
     """Which samples each estimate's noise counts, how they were chosen, and warnings.
 
@@ -325,7 +369,8 @@ def noise_windows(
     (tiltlog.metrics.noise.settled_mask); the baselines after the board filter's (the study's
     "after the Kalman filter adjusted"), from each boot's own parameters. So an estimate's
     window depends on the recording and on itself only, never on the other configurations of
-    a sweep. ``from_s`` (--from) gives every estimate the same window instead.
+    a sweep. ``from_s`` (--from) gives every estimate the same window instead. ``scored()``,
+    if given, is called as each estimate's window is chosen.
     """
     t = inputs.t
     if from_s is not None:
@@ -335,6 +380,9 @@ def noise_windows(
                 f"--from {from_s:g} s leaves fewer than 4 samples; {inputs.path} lasts "
                 f"{t[-1] if len(t) else 0:.1f} s."
             )
+        if scored is not None:
+            for _ in estimates:
+                scored()
         return {name: mask for name in estimates}, f"from {from_s:g} s (--from)", []
     starts = [s.lo for s in inputs.spans]
     board = settled_mask(inputs.dt, starts, [board_config(s.device) for s in inputs.spans])
@@ -347,6 +395,8 @@ def noise_windows(
             unsettled.append((name, float(np.sum(inputs.dt[:first]))))
             mask = np.ones(len(t), dtype=bool)
         windows[name] = mask
+        if scored is not None:
+            scored()
     text = "each after its own filter's start-up" + (" in each boot" if len(starts) > 1 else "")
     warnings = []
     if unsettled:
@@ -372,7 +422,8 @@ def _first_time(t: np.ndarray, mask: np.ndarray | None) -> float:
     return float(t[int(np.argmax(mask))]) if mask is not None and mask.any() else float(t[0])
 
 
-def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool) -> dict:
+def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool,
+             progress: Progress | None = None) -> dict:  # fmt: skip
     """The experiment's metrics (or those asked for), and the truth where there is one."""
     truth = inputs.truth
     if truth is not None and unwrap:
@@ -380,8 +431,11 @@ def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool) -> 
     names = list(metric_names(inputs.session.experiment, options.metrics))
     if truth is not None and "truth" not in names:
         names.append("truth")
+    scoring = None
+    if progress is not None:
+        scoring = _Stage(progress, "scoring", len(names) * len(estimates))
     try:
-        metrics = _compute(names, inputs, estimates, kalman_bias, windows, truth)
+        metrics = _compute(names, inputs, estimates, kalman_bias, windows, truth, scoring)
     except DataError as err:  # the metric cannot be computed on this recording: say which
         raise ReplayError(f"{inputs.path}: {err}") from err
     if "accuracy" in metrics and not any(
@@ -395,23 +449,71 @@ def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool) -> 
     return metrics
 
 
-def _compute(names, inputs, estimates, kalman_bias, windows, truth) -> dict:
-    return compute_metrics(
-        names,
-        MetricInputs(
-            t=inputs.t,
-            estimates=estimates,
-            gyro_rate=inputs.gyro_rate,
-            gyro_xyz=inputs.gyro_xyz,
-            gyro_axis=AXES[inputs.device.gyro_axis],
-            gyro_sign=inputs.device.gyro_sign,
-            noise_windows=windows,
-            kalman_bias_dps=kalman_bias,
-            holds=inputs.holds,
-            references=inputs.references,
-            truth=truth,
-        ),
+def _compute(names, inputs, estimates, kalman_bias, windows, truth,
+             scoring: _Stage | None = None) -> dict:  # fmt: skip
+    metric_inputs = MetricInputs(
+        t=inputs.t,
+        estimates=estimates,
+        gyro_rate=inputs.gyro_rate,
+        gyro_xyz=inputs.gyro_xyz,
+        gyro_axis=AXES[inputs.device.gyro_axis],
+        gyro_sign=inputs.device.gyro_sign,
+        noise_windows=windows,
+        kalman_bias_dps=kalman_bias,
+        holds=inputs.holds,
+        references=inputs.references,
+        truth=truth,
     )
+    if scoring is None:
+        return compute_metrics(names, metric_inputs)
+    # One call per metric: compute_metrics computes each on its own, in the order named, so the
+    # dict is the same; the callback hears of each metric, and within one of each estimate.
+    metrics = {}
+    for name in names:
+        start = scoring.done
+        count = len(estimates)
+
+        def finished(k: int, start: int = start, count: int = count) -> None:
+            scoring.to(start + min(k, count))
+
+        watched = replace(metric_inputs, estimates=_Watched(estimates, finished))
+        metrics.update(compute_metrics([name], watched))
+        finished(count)
+    return metrics
+
+
+class _Watched(Mapping):
+    """The estimates as a metric reads them, telling ``finished(k)`` when a metric computed per
+    estimate has taken k of them and asks for the next. The metrics registry has no hook of
+    its own, and they are most of a sweep's time (300 configurations over 10 min at 1 kHz:
+    ~200 s of ~215). Any other use reads the estimates as they are."""
+
+    def __init__(self, estimates: Mapping[str, np.ndarray], finished: Callable[[int], None]):
+        self._estimates = estimates
+        self._finished = finished
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._estimates[name]
+
+    def __iter__(self):
+        return iter(self._estimates)
+
+    def __len__(self) -> int:
+        return len(self._estimates)
+
+    def items(self) -> ItemsView:
+        return _WatchedItems(self._estimates, self._finished)
+
+
+class _WatchedItems(ItemsView):
+    def __init__(self, estimates: Mapping[str, np.ndarray], finished: Callable[[int], None]):
+        super().__init__(estimates)
+        self._finished = finished
+
+    def __iter__(self):
+        for k, item in enumerate(self._mapping.items(), start=1):
+            yield item
+            self._finished(k)  # asked for the next: the metric is done with this one
 
 
 def _kalman_name(config: KalmanConfig, count: int) -> str:

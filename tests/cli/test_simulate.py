@@ -14,6 +14,8 @@ import pytest
 
 from tests.helpers.cli import TILTLOG, assert_one_sentence_error, run
 from tests.helpers.recordings import full_disk_soon, wait_for
+from tiltlog.cli.simulate import simulate_to_file
+from tiltlog.errors import TiltlogError
 
 OLD = b"an existing file the user asked to replace"
 
@@ -62,10 +64,25 @@ def test_a_signal_part_way_leaves_the_target_as_it_was_and_no_temporary_file(
     # run to its end, the same command replaces the target, named as such
     done = run(*args, "--duration", "2")
     assert done.returncode == 0, done.stderr
+    assert done.stderr == ""  # stderr is no terminal: no progress bar (tests/outputs/test_progress)
     assert f"to {target};" in done.stdout and "stopped by the duration" in done.stdout
     facts = json.loads(run("info", str(target), "--json").stdout)
     assert facts["samples"] == 2000 and facts["complete"] is True
     assert _temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize("options", [{"duration": "20"}, {"rate": "0"}])
+def test_a_wrong_option_is_said_the_same_with_a_progress_bar(tmp_path, options):
+    """The bar needs the scenario's length from the URL; a URL that gives none leaves the bar
+    out, and the sentence is the recorder's, as without a bar."""
+    errors = []
+    for told in (None, lambda done, total: None):
+        with pytest.raises(TiltlogError) as caught:
+            simulate_to_file("steps", tmp_path / "s.mcap", options=options,
+                             show_progress=told is not None, progress=told)  # fmt: skip
+        errors.append((type(caught.value), str(caught.value)))
+    assert errors[0] == errors[1]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_simulated_unplug_part_way_leaves_no_file(tmp_path):

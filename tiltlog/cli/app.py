@@ -175,7 +175,12 @@ def simulate(
     from tiltlog.cli.simulate import parse_scenario_args, simulate_to_file
 
     result = simulate_to_file(
-        scenario, output, options=parse_scenario_args(list(ctx.args)), force=force, trial=trial
+        scenario,
+        output,
+        options=parse_scenario_args(list(ctx.args)),
+        force=force,
+        trial=trial,
+        show_progress=sys.stderr.isatty(),
     )
     typer.echo(result.summary())
 
@@ -341,7 +346,7 @@ def export(
     options = ExportOptions(
         topics=split_names(topics) if topics else None, start_s=start, end_s=end, force=force
     )
-    result = export_csv(file, csv, options=options)
+    result = export_csv(file, csv, options=options, show_progress=sys.stderr.isatty())
     for problem in result.problems:
         typer.echo(f"tiltlog: warning: {problem}", err=True)
     typer.echo(f"Wrote {result.rows} rows × {len(result.columns)} columns to {result.path}")

@@ -5,11 +5,15 @@ Unlike a board's recording, which keeps every second received whatever stops it,
 one is kept only whole: it is written to a temporary file beside the output and renamed onto it
 when the scenario has been recorded to its end. Ctrl-C, SIGTERM or a failure leaves the output
 as it was (an existing file intact, or none) and no temporary file.
+
+An hour at 1 kHz takes minutes: on a terminal a bar on stderr shows the device seconds recorded
+of the scenario's length and how many times real time that goes (tiltlog.outputs.progress).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import urlencode
 
@@ -23,8 +27,13 @@ from tiltlog.errors import (
     TiltlogError,
 )
 from tiltlog.files import atomic_path, check_output_path
+from tiltlog.outputs.progress import bars
 from tiltlog.record import RecordOptions, RecordResult, record_session
-from tiltlog.sim.scenarios import SCENARIO_NAMES
+from tiltlog.sim.scenarios import SCENARIO_NAMES, make_scenario
+from tiltlog.sim.url import parse_sim_url
+
+# progress(done_s, total_s): device seconds recorded of the scenario's length
+DeviceSeconds = Callable[[float, float], None]
 
 
 def parse_scenario_args(args: list[str]) -> dict[str, str]:
@@ -62,12 +71,15 @@ def simulate_to_file(
     force: bool = False,
     trial: int = 1,
     note: str = "",
+    show_progress: bool = False,
+    progress: DeviceSeconds | None = None,
 ) -> RecordResult:
     """Records the whole scenario from the simulated device into `output`: its length, the
     experiment it reproduces and its reference angles come from the sim:// port, as for
     `tiltlog record --port sim://…` (tiltlog.record). Whole or not at all (the module
     docstring): a recording cut short by Ctrl-C or SIGTERM raises Stopped, a failure is said of
-    `output`, and neither leaves a file."""
+    `output`, and neither leaves a file. show_progress draws a bar on stderr; ``progress``
+    hears the same device seconds, up to 4 times a second, then the total once it is whole."""
     options = dict(options or {})
     if scenario not in SCENARIO_NAMES:
         raise ConfigError(
@@ -75,28 +87,80 @@ def simulate_to_file(
         )
     output = check_output_path(output, force=force)
     not_kept = f"{output} was not written (a simulation is kept only when it reaches its end)."
+    url = scenario_url(scenario, options)
     try:
-        with atomic_path(output, force=force) as tmp:
-            try:
-                result = record_session(
-                    RecordOptions(
-                        port=scenario_url(scenario, options),
-                        output=tmp,
-                        trial=trial,
-                        note=note,
-                        force=True,
-                        live=False,
+        total = _length_s(url) if show_progress or progress is not None else None
+        with bars(enabled=show_progress and total is not None) as shown:
+            line = shown.add(f"simulating {scenario}", total=total, unit="s", rate="real time")
+            seen = _Seen(line, progress, total) if total is not None else None
+            with atomic_path(output, force=force) as tmp:
+                try:
+                    result = record_session(
+                        RecordOptions(
+                            port=url,
+                            output=tmp,
+                            trial=trial,
+                            note=note,
+                            force=True,
+                            live=False,
+                        ),
+                        display=seen,
                     )
-                )
-            except Stopped:
-                raise
-            except TiltlogError as err:
-                raise _said_of_output(err, output, tmp) from err
-            if result.stopped_by_signal is not None:
-                raise Stopped(result.stopped_by_signal, not_kept)
+                except Stopped:
+                    raise
+                except TiltlogError as err:
+                    raise _said_of_output(err, output, tmp) from err
+                if result.stopped_by_signal is not None:
+                    raise Stopped(result.stopped_by_signal, not_kept)
+            if seen is not None:
+                seen.whole()
     except (KeyboardInterrupt, Terminated) as err:  # outside the recording's own signal handling
         raise Stopped(Stopped.signal_of(err), not_kept) from None
     return dataclasses.replace(result, path=output)
+
+
+def _length_s(url: str) -> float | None:
+    """The scenario's length in device seconds (what the recording will hold), or None when it
+    cannot be known: the bar is left out, and record_session says what is wrong exactly as it
+    does without one (so any failure here, not only a TiltlogError, must not end the command)."""
+    try:
+        sim = parse_sim_url(url)
+        return float(make_scenario(sim.scenario, sim.scenario_options).duration_s)
+    except Exception:
+        return None
+
+
+class _Seen:
+    """record_session's display (tiltlog.record, where the live panel goes): its loop hands
+    over the recording's state at most 4 times a second; this passes on the device seconds."""
+
+    def __init__(self, line, progress: DeviceSeconds | None, total: float) -> None:
+        self._line = line
+        self._progress = progress
+        self._total = total
+        self._done = 0.0
+
+    def __enter__(self) -> _Seen:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def update(self, state) -> None:
+        # the file's last sample may lie a sample period past the length asked for
+        self._to(min(float(state.device_s), self._total))
+
+    def whole(self) -> None:
+        """The scenario was recorded to its end: the bar is full."""
+        self._to(self._total)
+
+    def _to(self, done: float) -> None:
+        if done <= self._done:
+            return
+        self._done = max(done, self._done)
+        self._line("", self._done, self._total)
+        if self._progress is not None:
+            self._progress(self._done, self._total)
 
 
 def _said_of_output(err: TiltlogError, output: Path, tmp: Path) -> TiltlogError:

@@ -18,7 +18,7 @@ bytes are dropped in one pass, and a chunk of rows is written at a time.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,7 @@ def write_series_csv(
     decimals: Mapping[str, int | None] | None = None,
     force: bool = False,
     inputs: Sequence[Path | str] = (),
+    rows_written: Callable[[int, int], None] | None = None,
 ) -> int:
     """Writes equally long columns (name → array) as one CSV table; returns the row count.
 
@@ -53,6 +54,7 @@ def write_series_csv(
     round-trip decimal), NaN as NA; object arrays as quoted text, None/NaN as NA.
     The file appears complete or not at all: it is written beside the target and renamed.
     ``inputs`` are the files the columns came from: the output may not be one of them.
+    ``rows_written(done, total)`` hears each chunk of CHUNK_ROWS rows written (a progress bar).
     """
     path = check_output_path(path, force=force, inputs=inputs)
     names = list(columns)
@@ -72,6 +74,8 @@ def write_series_csv(
         for lo in range(0, rows, CHUNK_ROWS):
             hi = min(lo + CHUNK_ROWS, rows)
             f.write(format_rows([a[lo:hi] for a in arrays], formats))
+            if rows_written is not None:
+                rows_written(hi, rows)
     return rows
 
 

@@ -15,6 +15,9 @@ Columns (docs/export.md), time first; the groups `--topics` selects are marked:
     reference_angle_deg marker                     markers
     raw_ax … raw_gz t_us                           imu (the counts as the MPU6050 sent them)
     seq boot                                       always: which frame, which board boot
+
+On a terminal (the CLI's show_progress) a bar on stderr shows the stages, in rows: reading the
+recording, then writing its rows.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from tiltlog.files import check_output_path
 from tiltlog.firmware import binary_protocol as bp
 from tiltlog.metrics.references import nearest_samples, recording_holds
 from tiltlog.outputs.csv_writer import write_series_csv
+from tiltlog.outputs.progress import Report, bars, chain
 from tiltlog.recording import layout
 from tiltlog.recording.reader import Recording, open_recording
 from tiltlog.wire import units
@@ -80,16 +84,38 @@ class ExportResult:
 
 
 def export_csv(
-    source: Path | str, out: Path | str, *, options: ExportOptions = ExportOptions()
+    source: Path | str,
+    out: Path | str,
+    *,
+    options: ExportOptions = ExportOptions(),
+    show_progress: bool = False,
+    progress: Report | None = None,
 ) -> ExportResult:
-    """Writes the recording at source as one CSV table at out (see the module docstring)."""
+    """Writes the recording at source as one CSV table at out (see the module docstring).
+
+    show_progress draws a bar on stderr; ``progress(stage, done, total)`` hears the same
+    stages: "reading" (then the rows are known) and "writing" its rows."""
     # Check the output first: a wrong path should not cost reading an hour of samples.
     out = check_output_path(out, force=options.force, inputs=[source])
-    recording = open_recording(source)
-    columns = export_columns(recording, options=options)
-    rows = write_series_csv(
-        out, columns, decimals=column_decimals(), force=options.force, inputs=[source]
-    )
+    with bars(enabled=show_progress) as shown:
+        report = chain(shown.add(f"exporting {Path(source).name}:"), progress)
+        # the reader does not say how far it has got: reading is one step, its amount unknown
+        # until it ends; writing moves with each chunk of rows written
+        report("reading", 0, None)
+        recording = open_recording(source)
+        columns = export_columns(recording, options=options)
+        count = len(next(iter(columns.values())))
+        report("reading", count, count)
+        report("writing", 0, count)
+        rows = write_series_csv(
+            out,
+            columns,
+            decimals=column_decimals(),
+            force=options.force,
+            inputs=[source],
+            rows_written=lambda done, total: report("writing", done, total),
+        )
+        report("writing", rows, rows)
     return ExportResult(out, rows, tuple(columns), tuple(recording.problems()))
 
 

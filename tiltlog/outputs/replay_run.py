@@ -14,7 +14,7 @@ from pathlib import Path
 from tiltlog.errors import ConfigError, OutputError
 from tiltlog.files import check_output_path
 from tiltlog.outputs.csv_writer import write_series_csv
-from tiltlog.outputs.progress import progress
+from tiltlog.outputs.progress import Report, bars, chain
 from tiltlog.outputs.replay_mcap import (
     CONFIG_DECIMALS,
     config_table,
@@ -67,7 +67,18 @@ def _targets(out: Path | None, files: tuple[Path, ...], suffix: str, force: bool
     return [check_output_path(target, force=force, inputs=files) for target in targets]
 
 
-def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> ReplayRun:
+def _of_file(report: Report, path: Path) -> Report:
+    """report with each stage named "FILE: stage"."""
+    return lambda stage, done, total: report(f"{path.name}: {stage}", done, total)
+
+
+def run_replay(
+    request: ReplayRequest, *, show_progress: bool | None = None, progress: Report | None = None
+) -> ReplayRun:
+    """Replays each file; a bar on stderr (default: when it is a terminal) shows the stages of
+    the file being replayed and, for several, how many are done. ``progress(stage, done,
+    total)`` hears the same stages, each named "FILE: stage" (tiltlog.replay's, then loading
+    and writing)."""
     if not request.files:
         raise ConfigError("Give at least one recording to replay.")
     mcaps = _targets(request.mcap_out, request.files, ".mcap", request.force)
@@ -80,16 +91,30 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
     ]  # fmt: skip
     results, written = [], []
     show = sys.stderr.isatty() if show_progress is None else show_progress
-    with progress("replaying", total=len(request.files), enabled=show) as step:
+    with bars(enabled=show) as shown:
+        several = len(request.files) > 1
+        files = shown.add("replaying", total=len(request.files)) if several else None
+        stages = chain(shown.add(), progress)
+        # with nobody listening, the engine runs exactly as it does without a callback
+        listening = show or progress is not None
         for path, mcap_out, csv_out, configs_out in zip(request.files, mcaps, csvs, configs):
+            report = _of_file(stages, path)
+            # loading (the reader's and prepare's) is one step: its amount is known only after
+            report("loading", 0, None)
             recording = open_recording(path)
             inputs = prepare(recording)
-            result = replay_recording(inputs, request.options)
+            report("loading", 1, 1)
+            result = replay_recording(
+                inputs, request.options, progress=report if listening else None
+            )
             results.append(result)
             if mcap_out is not None:
+                report("writing MCAP", 0, None)
                 write_replay_mcap(recording, result, mcap_out, force=request.force)
+                report("writing MCAP", 1, 1)
                 written.append(mcap_out)
             if csv_out is not None:
+                report("writing CSV", 0, None)
                 unwrapped = unwraps(inputs, request.options)
                 write_series_csv(
                     csv_out,
@@ -105,6 +130,8 @@ def run_replay(request: ReplayRequest, *, show_progress: bool | None = None) -> 
                     force=request.force,
                     inputs=request.files,
                 )
+                report("writing CSV", 1, 1)
                 written += [csv_out, configs_out]
-            step()
+            if files is not None:
+                files.advance()
     return ReplayRun(tuple(results), tuple(written))

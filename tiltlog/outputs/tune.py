@@ -124,6 +124,9 @@ class TuneResult:
     sources: tuple[str, ...] = ()  # which recordings gave what, one sentence each
     grid_size: int = 0
     max_settling_s: float | None = None  # the noise objective's bound
+    # the library's default configuration (KalmanConfig()), scored like the candidates but
+    # not one of them unless the search found it: the figure marks where it stands
+    default: Candidate | None = None
 
     @property
     def ranked(self) -> tuple[Candidate, ...]:
@@ -185,7 +188,13 @@ class _Trial:
         self.boot_starts = [span.lo for span in inputs.spans]
 
     def score(
-        self, configs: tuple[KalmanConfig, ...], *, hold_noise: bool, truth: bool, reference: bool
+        self,
+        configs: tuple[KalmanConfig, ...],
+        *,
+        hold_noise: bool,
+        truth: bool,
+        reference: bool,
+        scored: Callable[[], None] | None = None,
     ) -> _Scores:
         inputs = self.inputs
         n_cfg, n = len(configs), len(inputs.t)
@@ -198,7 +207,7 @@ class _Trial:
             starting_up=np.zeros(n_cfg, dtype=bool),
             unjudged=[None] * n_cfg,
         )
-        for i, config in enumerate(configs):
+        for i, config in _telling(enumerate(configs), scored):
             angle = np.asarray(result.angle[i], dtype=np.float64)
             # past the filter's start-up in each boot (replay's noise window, the same rule)
             mask = settled_mask(inputs.dt, self.boot_starts, [config] * len(self.boot_starts))
@@ -279,6 +288,15 @@ class _Trial:
         if self.kind == "static":
             return f"{name} (static)"
         return f"{name} ({len(self.steps)} step{'s' if len(self.steps) != 1 else ''})"
+
+
+def _telling(items, done: Callable[[], None] | None):
+    """items, calling done() as each has been dealt with (the loop asks for the next): a
+    recording's configurations take seconds each, so the grid's bar moves with them."""
+    for item in items:
+        yield item
+        if done is not None:
+            done()
 
 
 def _holds(inputs: ReplayInputs) -> tuple[Hold, ...]:
@@ -370,24 +388,46 @@ class _Scorer:
             settle = f"response: the filter's start-up (no steps), from {settle_names}"
         return (noise, settle)
 
-    def evaluate(self, configs: tuple[KalmanConfig, ...], *, refined: bool) -> list[Candidate]:
+    def evaluate(
+        self,
+        configs: tuple[KalmanConfig, ...],
+        *,
+        refined: bool,
+        done: Callable[[float], None] | None = None,
+    ) -> list[Candidate]:
         """Every configuration's candidate. Configurations with the same ratios to R_measure
-        filter identically (see the module docstring): each such group runs once."""
+        filter identically (see the module docstring): each such group runs once. done(share)
+        hears how much of the work is done (0 to 1) as each configuration of each recording
+        is scored."""
         unique = tuple({_ratio_key(c): c for c in configs}.values())
-        scored = self._evaluate(unique, refined=refined)
+        scored = self._evaluate(unique, refined=refined, done=done)
         by_key = {_ratio_key(c.config): c for c in scored}
         return [
             dataclasses.replace(by_key[_ratio_key(config)], config=config) for config in configs
         ]
 
-    def _evaluate(self, configs: tuple[KalmanConfig, ...], *, refined: bool) -> list[Candidate]:
+    def _evaluate(
+        self,
+        configs: tuple[KalmanConfig, ...],
+        *,
+        refined: bool,
+        done: Callable[[float], None] | None = None,
+    ) -> list[Candidate]:
         objective = self.options.objective
+        work, count = len(configs) * len(self.trials), 0
+
+        def scored() -> None:
+            nonlocal count
+            count += 1
+            done(count / work)
+
         scores = {
             id(trial): trial.score(
                 configs,
                 hold_noise=trial.kind == "steps" and trial in self.noise_from,
                 truth=objective == "truth",
                 reference=objective == "reference",
+                scored=None if done is None else scored,
             )
             for trial in self.trials
         }
@@ -460,13 +500,26 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
     scorer = _Scorer(trials, options)
     with progress("grid", total=len(grid), enabled=show_progress) as step:
         pool = []
+        shown = 0.0  # of the grid: the bar moves with each configuration of a chunk
+
+        def to(position: float) -> None:
+            nonlocal shown
+            step(position - shown)
+            shown = position
+
         for lo in range(0, len(grid), 64):
             chunk = grid[lo : lo + 64]
-            pool += scorer.evaluate(chunk, refined=False)
-            step(len(chunk))
+            size = len(chunk)
+            pool += scorer.evaluate(
+                chunk, refined=False, done=lambda share, lo=lo, size=size: to(lo + share * size)
+            )
+            to(lo + size)
     if options.refine:
         pool += _refine(scorer, pool, grid, show_progress=show_progress)
     pool.sort(key=lambda c: (c.score, scorer.merit(c)))
+    default = next((c for c in pool if c.config.is_default), None)
+    if default is None:
+        default = scorer.evaluate((KalmanConfig(),), refined=False)[0]
     return TuneResult(
         options.objective,
         tuple(pool),
@@ -476,6 +529,7 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
         sources=tuple(p for t in trials for p in t.inputs.file_problems) + scorer.sources(),
         grid_size=len(grid),
         max_settling_s=options.max_settling_s if options.objective == "noise" else None,
+        default=default,
     )
 
 
