@@ -4,7 +4,8 @@ The session: open the port, ask the board who it is (CMD_GET_INFO → HELLO), op
 the rate and the on-board filter (each confirmed by the new HELLO that follows), start
 streaming, then read → decode → write until the duration (device time),
 Ctrl-C, SIGTERM or a pulled cable; always stop the board and finish the file. Every second the
-chunk is closed and fsync'd and a /link message written. The display and the keyboard are
+chunk is closed and fsync'd (the writer writes /link by device time; the loop adds one when a
+wall second brought no device time, a stalled board). The display and the keyboard are
 optional collaborators (tiltlog.recording.live), so the same loop runs under tests without a
 terminal.
 """
@@ -60,6 +61,9 @@ class RecordOptions:
     q_angle: float | None = None
     q_bias: float | None = None
     r_measure: float | None = None
+    # HOST:PORT of a live Foxglove view (tiltlog.recording.live_view) served while recording;
+    # None: no view.
+    foxglove: str | None = None
 
     def filter_values(self) -> dict[str, float]:
         """The filter parameters asked for, by DeviceInfo field name."""
@@ -303,8 +307,11 @@ def _as_disconnect(err: Exception) -> Disconnected:
     return Disconnected(f"the port failed ({err})")
 
 
-def record_session(options: RecordOptions, *, display=None, keys=None) -> RecordResult:
-    """Records until a stop condition; returns what was recorded. Raises TiltlogError."""
+def record_session(
+    options: RecordOptions, *, display=None, keys=None, announce=None
+) -> RecordResult:
+    """Records until a stop condition; returns what was recorded. Raises TiltlogError.
+    announce(text), if given, is told where the live Foxglove view listens."""
     if options.experiment is not None:
         Experiment.parse(options.experiment)  # an unknown name is refused before the port
     if options.duration_s is not None and options.duration_s <= 0:
@@ -318,29 +325,52 @@ def record_session(options: RecordOptions, *, display=None, keys=None) -> Record
         check_filter_value(FILTER_OPTIONS[name], value)
     if options.output is not None:
         check_output_path(options.output, force=options.force)  # before touching the port
-    port = open_port(options.port)
+    # The live view listens before the port is opened: an address in use is refused before
+    # anything is asked of the board. It stops after the file is finished, however it ends.
+    with _live_view(options.foxglove, announce) as view:
+        port = open_port(options.port)
+        try:
+            scenario = getattr(port, "scenario", None)  # what a simulated board plays
+            session = _session(options, scenario)
+            path = options.output or default_output_path(session, datetime.now())
+            check_output_path(path, force=options.force)
+            scenario_end = getattr(port, "scenario_duration_s", None)
+            if options.duration_s is None and scenario_end is not None:
+                # The simulated device plays a scenario of known length (at full speed, by
+                # default): without --duration, the recording is that scenario.
+                options = dataclasses.replace(options, duration_s=float(scenario_end))
+            if display is None and options.live:
+                from tiltlog.recording.live import LiveDisplay
+
+                display = LiveDisplay()
+            if keys is None and options.live:
+                from tiltlog.recording.live import KeyReader
+
+                keys = KeyReader()
+            return _record(port, path, session, options, display, keys, view)
+        finally:
+            with contextlib.suppress(Exception):
+                port.close()
+
+
+@contextlib.contextmanager
+def _live_view(address: str | None, announce):
+    """The live Foxglove view on address (None: no view, and foxglove is never imported)."""
+    if address is None:
+        yield None
+        return
+    from tiltlog.recording.live_view import LiveView
+
+    view = LiveView.start(address)
     try:
-        scenario = getattr(port, "scenario", None)  # what a simulated board plays
-        session = _session(options, scenario)
-        path = options.output or default_output_path(session, datetime.now())
-        check_output_path(path, force=options.force)
-        scenario_end = getattr(port, "scenario_duration_s", None)
-        if options.duration_s is None and scenario_end is not None:
-            # The simulated device plays a scenario of known length (at full speed, by
-            # default): without --duration, the recording is that scenario.
-            options = dataclasses.replace(options, duration_s=float(scenario_end))
-        if display is None and options.live:
-            from tiltlog.recording.live import LiveDisplay
-
-            display = LiveDisplay()
-        if keys is None and options.live:
-            from tiltlog.recording.live import KeyReader
-
-            keys = KeyReader()
-        return _record(port, path, session, options, display, keys)
+        if announce is not None:
+            announce(
+                f"Foxglove live view on {view.url} (in Foxglove: Open connection, Foxglove "
+                "WebSocket); the file keeps every sample."
+            )
+        yield view
     finally:
-        with contextlib.suppress(Exception):
-            port.close()
+        view.stop()
 
 
 def _session(options: RecordOptions, scenario) -> Session:
@@ -366,9 +396,12 @@ def _session(options: RecordOptions, scenario) -> Session:
     )
 
 
-def _record(port, path, session, options, display, keys) -> RecordResult:
+def _record(port, path, session, options, display, keys, view=None) -> RecordResult:
     writer = RecordingWriter(path, session)
     writer.limit_s = options.duration_s
+    writer.started_ns = time.time_ns()  # /link's elapsed_s counts from here
+    if view is not None:
+        writer.listener = view.send  # every message the file gets, as written
     link = _Link(port, writer)
     stop = _Stop()
     state = LiveState(path=path, port=options.port)
@@ -491,6 +524,7 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
     next_flush = time.monotonic() + layout.FLUSH_INTERVAL_S
     next_display = 0.0
     last_samples, last_rate_t = 0, time.monotonic()
+    seen_s = writer.seen_s  # device time at the last flush
     while stop.reason is None:
         link.pump()
         if link.resets_to_handle:
@@ -515,7 +549,11 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
             rate = (writer.samples_written - last_samples) / max(now - last_rate_t, 1e-9)
             last_samples, last_rate_t = writer.samples_written, now
             state.rate_hz = rate
-            writer.link(link.decoder.stats, now - started, rate, time.time_ns())
+            if writer.seen_s == seen_s:
+                # No device time passed for a wall second (a stall, a silent board), so no
+                # device second was crossed to bring a /link: one by the wall clock shows it.
+                writer.silent_link(link.decoder.stats, time.time_ns())
+            seen_s = writer.seen_s
             writer.flush()
             next_flush = now + layout.FLUSH_INTERVAL_S
         if display is not None and now >= next_display:

@@ -125,10 +125,32 @@ def record(
     r: Annotated[
         str | None, typer.Option("--r", help="Set the board's R_measure (one value).")
     ] = None,
+    foxglove: Annotated[
+        bool,
+        typer.Option(
+            "--foxglove",
+            help="Serve a live Foxglove view (WebSocket) while recording: the file's topics "
+            "and schemas, /imu, /tilt and /truth thinned to 50 Hz; the file keeps every sample.",
+        ),
+    ] = False,
+    foxglove_address: Annotated[
+        str | None,
+        typer.Option(
+            "--foxglove-address",
+            metavar="HOST:PORT",
+            help="Where the live view listens (implies --foxglove; default 127.0.0.1:8765, "
+            "0.0.0.0:8765 for other machines, port 0 for any free one).",
+        ),
+    ] = None,
 ) -> None:
     """Record a board's samples losslessly into an MCAP file."""
     from tiltlog.record import RecordOptions, parse_filter_value, record_session
     from tiltlog.recording.session import parse_ref_angles
+
+    if foxglove and foxglove_address is None:
+        from tiltlog.recording.live_view import DEFAULT_ADDRESS
+
+        foxglove_address = DEFAULT_ADDRESS
 
     options = RecordOptions(
         port=port,
@@ -144,8 +166,9 @@ def record(
         q_angle=parse_filter_value("--q", q),
         q_bias=parse_filter_value("--q-bias", q_bias),
         r_measure=parse_filter_value("--r", r),
+        foxglove=foxglove_address,
     )
-    result = record_session(options)
+    result = record_session(options, announce=lambda text: typer.echo(text, err=True))
     typer.echo(result.summary())
 
 

@@ -37,15 +37,26 @@ FRAMES = Topic(
     chunk_group=1,  # replay loads only these: keep them out of the per-sample JSON chunks
 )
 TRUTH = Topic("/truth", "tiltlog.Truth", "simulator only: the true angle of every sample")
-LINK = Topic("/link", "tiltlog.LinkStats", "once a second: frames ok, lost, CRC errors, resets")
+LINK = Topic(
+    "/link",
+    "tiltlog.LinkStats",
+    "each whole second of device time (of wall time while the board is silent): frames ok, "
+    "lost, CRC errors, resets",
+)
 BOARD_STATUS = Topic("/board/status", "tiltlog.BoardStatus", "the board's STATUS frames")
 LOG = Topic("/log", "foxglove.Log", "board LOG frames, REPL text and tiltlog's own notes")
 MARKERS = Topic("/markers", "tiltlog.Marker", "markers set from the keyboard while recording")
 TRANSFORM = Topic("/tf", "foxglove.FrameTransform", "the board's tilt for the 3D panel")
+BOARD_SCENE = Topic(
+    "/board/scene",
+    "foxglove.SceneUpdate",
+    "the board for the 3D panel: a box with its axes in the board frame, once a second",
+)
 REPLAY_PREFIX = "/replay/"  # /replay/<label>: one topic per replayed configuration
 REPLAY_SCHEMA = "tiltlog.ReplayAngle"
 
-RECORDED_TOPICS = (IMU, TILT, FRAMES, TRUTH, LINK, BOARD_STATUS, LOG, MARKERS, TRANSFORM)
+RECORDED_TOPICS = (IMU, TILT, FRAMES, TRUTH, LINK, BOARD_STATUS, LOG, MARKERS, TRANSFORM,
+                   BOARD_SCENE)  # fmt: skip
 
 # 3D view: the board frame rotates about x (the tilt axis) relative to the world frame.
 WORLD_FRAME = "world"

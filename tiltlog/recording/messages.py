@@ -150,3 +150,86 @@ def transform_message(time_ns: int, angle_deg: float, parent: str, child: str) -
 def plain_message(values: dict) -> bytes:
     """Any small message (link stats, board status, markers) via json.dumps."""
     return json.dumps(values, separators=(",", ":")).encode()
+
+
+# The board as the 3D panel draws it, in metres (Foxglove's unit), x along its length (how the
+# breakout sits on the board is not recorded: the sensor's axes are taken as the board's). The
+# outline is the Raspberry Pi Pico's, 51 × 21 mm (the mechanical drawing of its datasheet), the
+# RP2040 board the firmware targets; the GY-521 MPU6050 breakout (about 21 × 16 mm) fits within
+# it. 4 mm is the 1 mm board with its parts, roughly. The box is centred on the board frame's
+# origin, which /tf turns about x by the tilt.
+BOARD_SIZE_M = (0.051, 0.021, 0.004)
+BOARD_COLOR = (0.05, 0.45, 0.25, 0.85)  # PCB green, a little see-through so the axes show
+# Each axis arrow from the origin: x (the tilt axis) longer than the others and labelled, so it
+# reads as the axis the board turns about; each one reaches out of the box.
+AXIS_COLORS = {"x": (1.0, 0.0, 0.0, 1.0), "y": (0.0, 0.8, 0.0, 1.0), "z": (0.0, 0.3, 1.0, 1.0)}
+AXIS_SHAFT_M = {"x": 0.06, "y": 0.03, "z": 0.03}
+ARROW_HEAD_M = 0.008
+TILT_AXIS_LABEL = "tilt axis x"
+_S = math.sqrt(0.5)
+# An arrow points along +x of its pose: the rotations that turn +x onto each axis.
+_AXIS_ORIENTATION = {
+    "x": (0.0, 0.0, 0.0, 1.0),
+    "y": (0.0, 0.0, _S, _S),  # +90° about z
+    "z": (0.0, -_S, 0.0, _S),  # -90° about y
+}
+
+
+def _pose(x: float = 0.0, orientation=(0.0, 0.0, 0.0, 1.0)) -> dict:
+    qx, qy, qz, qw = orientation
+    return {
+        "position": {"x": x, "y": 0.0, "z": 0.0},
+        "orientation": {"x": qx, "y": qy, "z": qz, "w": qw},
+    }
+
+
+def _color(rgba) -> dict:
+    return dict(zip("rgba", rgba))
+
+
+def _arrow(axis: str) -> dict:
+    return {
+        "pose": _pose(orientation=_AXIS_ORIENTATION[axis]),
+        "shaft_length": AXIS_SHAFT_M[axis],
+        "shaft_diameter": 0.0015,
+        "head_length": ARROW_HEAD_M,
+        "head_diameter": 0.004,
+        "color": _color(AXIS_COLORS[axis]),
+    }
+
+
+def board_scene_message(time_ns: int, frame_id: str) -> bytes:
+    """foxglove.SceneUpdate: one entity in frame_id — the board as a box with its x (red, the
+    tilt axis, longer and labelled), y (green) and z (blue) arrows — frame-locked, so it turns
+    with the frame's transform, and kept until replaced (lifetime zero)."""
+    sec, nsec = divmod(int(time_ns), 1_000_000_000)
+    sx, sy, sz = BOARD_SIZE_M
+    label_x = round(AXIS_SHAFT_M["x"] + ARROW_HEAD_M + 0.01, 6)  # just past the x arrow's head
+    entity = {
+        "timestamp": {"sec": sec, "nsec": nsec},
+        "frame_id": frame_id,
+        "id": "board",
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": True,
+        "metadata": [{"key": "size_mm", "value": "%g x %g x %g" % (sx * 1e3, sy * 1e3, sz * 1e3)}],
+        "arrows": [_arrow(axis) for axis in "xyz"],
+        "cubes": [
+            {"pose": _pose(), "size": {"x": sx, "y": sy, "z": sz}, "color": _color(BOARD_COLOR)}
+        ],
+        "spheres": [],
+        "cylinders": [],
+        "lines": [],
+        "triangles": [],
+        "texts": [
+            {
+                "pose": _pose(x=label_x),
+                "billboard": True,
+                "font_size": 14.0,
+                "scale_invariant": True,  # pixels: readable at any zoom
+                "color": _color(AXIS_COLORS["x"]),
+                "text": TILT_AXIS_LABEL,
+            }
+        ],
+        "models": [],
+    }
+    return json.dumps({"deletions": [], "entities": [entity]}, separators=(",", ":")).encode()

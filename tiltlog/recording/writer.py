@@ -8,6 +8,10 @@ jitter never shows in plots; publish_time is the host time the bytes were receiv
 Durability: flush() closes the current zstd chunk and fsyncs; the recorder calls it every
 layout.FLUSH_INTERVAL_S, so a crash loses at most about a second. close() (also on Ctrl-C,
 SIGTERM, a pulled cable) writes the link summary and the indexed summary section.
+
+/link is written by device time, at each whole second of it, and once more at close with the
+link summary's counters. Every message goes through one method, which also hands it, as
+written, to an optional listener (tiltlog.recording.live_view serves a live Foxglove view).
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ LINK_COUNTERS = (
     "text_lines",
     "resets",
     "bytes_received",
-)  # fmt: skip  (the /link topic, once a second)
+)  # fmt: skip  (the /link topic, once a device second)
 
 
 def link_summary(
@@ -76,6 +80,7 @@ def link_summary(
 
 
 _FLUSH_INTERVAL_NS = round(layout.FLUSH_INTERVAL_S * 1e9)
+_LINK_INTERVAL_NS = 1_000_000_000  # /link: one at each whole second of device time
 
 
 class RecordingWriter:
@@ -118,6 +123,7 @@ class RecordingWriter:
         self._gyro_angle = units.GyroAngle()  # /tilt's angle_gyro_deg, across batches
         self._last_time_ns: int | None = None
         self._next_tf_ns = 0
+        self._scene_ns: int | None = None  # device time of the latest /board/scene
         self._pending_frames: list[bytes] = []
         self._pending_times: list[np.ndarray] = []
         self._pending_truth: list[bytes] = []
@@ -136,6 +142,16 @@ class RecordingWriter:
         # part of it. None: no limit.
         self.limit_s: float | None = None
         self.seen_s = 0.0  # device seconds of the latest sample received, kept or not
+        # Called as listener(topic, log_times, bodies) with every message the file gets, as
+        # written (tiltlog.recording.live_view serves them); None: nobody listens.
+        self.listener = None
+        # /link is written at the first sample of every whole device second (_device_links),
+        # so a full-speed simulation has one per second of data like a board's recording.
+        self.started_ns: int | None = None  # host UTC ns the recording began (elapsed_s)
+        self._last_host_ns = 0  # the latest host time handed in (the final /link's)
+        self._next_link_ns: int | None = None  # device ns of the next whole second
+        self._link_from: tuple[int, int] = (0, 0)  # (device ns, samples) of the latest /link
+        self._last_link: dict | None = None  # its values, elapsed_s aside
 
     # ---- time ----
     def _log_time(self, device_ns: int, host_ns: int) -> int:
@@ -153,9 +169,25 @@ class RecordingWriter:
             return 0.0
         return float(self.device_seconds(self._last_time_ns))
 
+    # ---- every message ----
+    def _add(
+        self, topic: str, log_times: list, bodies: list, publish_times: list, seqs=None
+    ) -> None:
+        """Writes messages of one topic; every message of the file goes through here, so a
+        listener (the live view) gets exactly the file's bytes at the file's log_time."""
+        self._mcap.add_messages(self._channels[topic], log_times, bodies, publish_times, seqs)
+        if self.listener is None:
+            return
+        try:
+            self.listener(topic, log_times, bodies)
+        except Exception as err:  # a live view's failure must never cost the file a sample
+            self.listener = None
+            self.log(bp.LOG_WARNING, f"live view stopped: {err}", "tiltlog", publish_times[-1])
+
     # ---- batches ----
     def handle(self, batch: Batch, host_ns: int) -> None:
         """Everything one decoder batch holds, in stream order."""
+        self._host_time(host_ns)
         samples = batch.samples
         start = 0
         truths: list[Truth] = []  # a TRUTH follows its SAMPLE: written after the samples' run
@@ -239,6 +271,9 @@ class RecordingWriter:
             self._first_time_ns = int(time_ns[0])
             self._offset_ns = host_ns
             self._next_flush_ns = self._first_time_ns + _FLUSH_INTERVAL_NS
+            self._next_link_ns = self._first_time_ns + _LINK_INTERVAL_NS
+            self._link_from = (self._first_time_ns, self.samples_written + 1)
+            self._board_scene(self._first_time_ns)
         self.seen_s = float(self.device_seconds(time_ns[-1]))
         if self.limit_s is not None:  # later samples of the last read are past the end
             end = self._first_time_ns + self.limit_s * 1e9
@@ -247,6 +282,7 @@ class RecordingWriter:
                 return
         self._sample_topics(batch.samples, lo, hi, host_ns)
         self._store_frames(batch, lo, hi)
+        self._device_links(batch.samples.device_time_ns[lo:hi], batch.stats, host_ns)
 
     def _sample_topics(self, block, lo: int, hi: int, host_ns: int) -> None:
         """/imu, /tilt (every sample) and /tf (at TRANSFORM_RATE_HZ) of samples lo..hi."""
@@ -269,11 +305,10 @@ class RecordingWriter:
             units.gyro_dps(raw, device),
             units.temperature_c(raw),
         )
-        self._mcap.add_messages(self._channels[layout.IMU.topic], log_times, imu, publish,
-                                seq.tolist())  # fmt: skip
+        self._add(layout.IMU.topic, log_times, imu, publish, seq.tolist())
         gyro_angle = self._gyro_angle.extend(time_ns, boots, acc_angle, rate)
         tilt = messages.tilt_messages(t_s, acc_angle, gyro_angle, board_angle, rate)
-        self._mcap.add_messages(self._channels[layout.TILT.topic], log_times, tilt, publish)
+        self._add(layout.TILT.topic, log_times, tilt, publish)
         self._transforms(time_ns, board_angle, log_times, host_ns)
         self.last_acc_angle = float(acc_angle[-1])
         self.last_board_angle = float(board_angle[-1])
@@ -294,23 +329,29 @@ class RecordingWriter:
 
     def _transforms(self, time_ns, board_angle, log_times, host_ns) -> None:
         step = 1_000_000_000 // layout.TRANSFORM_RATE_HZ
-        channel = self._channels[layout.TRANSFORM.topic]
         last = int(time_ns[-1])
         if last < self._next_tf_ns:
             return
         idx = np.searchsorted(time_ns, self._next_tf_ns)
         while idx < len(time_ns):
             lt = log_times[idx]
-            self._mcap.add_message(
-                channel,
-                lt,
-                messages.transform_message(
-                    lt, float(board_angle[idx]), layout.WORLD_FRAME, layout.BOARD_FRAME
-                ),
-                host_ns,
+            body = messages.transform_message(
+                lt, float(board_angle[idx]), layout.WORLD_FRAME, layout.BOARD_FRAME
             )
+            self._add(layout.TRANSFORM.topic, [lt], [body], [host_ns])
             self._next_tf_ns = int(time_ns[idx]) + step
             idx = np.searchsorted(time_ns, self._next_tf_ns)
+
+    def _board_scene(self, device_ns: int) -> None:
+        """/board/scene at the first sample and at every flush (by wall or device time), so
+        there is one in every second of the file and Foxglove shows the board soon after any
+        seek; not again while no sample has arrived since (a stalled board's flushes)."""
+        if device_ns == self._scene_ns:
+            return
+        self._scene_ns = device_ns
+        lt = self._log_time(device_ns, 0)
+        body = messages.board_scene_message(lt, layout.BOARD_FRAME)
+        self._add(layout.BOARD_SCENE.topic, [lt], [body], [lt])
 
     def _truths(self, records: list[Truth], host_ns: int) -> None:
         if self._first_time_ns is None:
@@ -321,8 +362,8 @@ class RecordingWriter:
             if not records:
                 return
         time_ns = np.array([r.device_time_ns for r in records], dtype=np.int64)
-        self._mcap.add_messages(
-            self._channels[layout.TRUTH.topic],
+        self._add(
+            layout.TRUTH.topic,
             (time_ns - self._first_time_ns + self._offset_ns).tolist(),
             messages.truth_messages(
                 self.device_seconds(time_ns),
@@ -349,20 +390,14 @@ class RecordingWriter:
         )
 
     def _write_plain(self, topic, log_time: int, values: dict, host_ns: int) -> None:
-        self._mcap.add_message(
-            self._channels[topic.topic], log_time, messages.plain_message(values), host_ns
-        )
+        self._add(topic.topic, [log_time], [messages.plain_message(values)], [host_ns])
 
     # ---- host-side messages ----
     def log(self, level: int, text: str, name: str, host_ns: int) -> None:
         """A foxglove.Log line on /log (board LOG frames, REPL text, tiltlog's own notes)."""
         lt = self._host_log_time(host_ns)
-        self._mcap.add_message(
-            self._channels[layout.LOG.topic],
-            lt,
-            messages.log_message(lt, level, text, name),
-            host_ns,
-        )
+        body = messages.log_message(lt, level, text, name)
+        self._add(layout.LOG.topic, [lt], [body], [host_ns])
 
     def _host_log_time(self, host_ns: int) -> int:
         # Host events sit at the device time of the latest sample, so they line up with data.
@@ -379,16 +414,70 @@ class RecordingWriter:
             host_ns,
         )
 
-    def link(self, stats: LinkStats, elapsed_s: float, rate_hz: float, host_ns: int) -> None:
+    # ---- /link ----
+    def silent_link(self, stats: LinkStats, host_ns: int) -> None:
+        """A /link at the latest sample with a rate of 0: the recorder writes one for each wall
+        second in which no device time passed (a stalled or silent board), when no device
+        second is crossed to bring one, so a stall shows in /link too."""
+        self._host_time(host_ns)
+        self._write_link(self._last_time_ns, self.samples_written, stats, host_ns, rate=0.0)
+
+    def _device_links(self, time_ns: np.ndarray, stats: LinkStats, host_ns: int) -> None:
+        """A /link at the first sample of each whole device second among time_ns (the samples
+        just stored), with the samples up to it and the rate over the device time since the
+        previous /link. The decoder's counters are those after the read that brought it: a
+        board's reads are milliseconds apart, a full-speed simulation's a device second or more."""
+        if self._next_link_ns is None or int(time_ns[-1]) < self._next_link_ns:
+            return
+        stored_before = self.samples_written - len(time_ns)
+        idx = int(np.searchsorted(time_ns, self._next_link_ns))
+        while idx < len(time_ns):
+            t = int(time_ns[idx])
+            self._write_link(t, stored_before + idx + 1, stats, host_ns)
+            # (after a gap of several seconds, one /link: the next is at the next whole second)
+            whole = (t - self._first_time_ns) // _LINK_INTERVAL_NS + 1
+            self._next_link_ns = self._first_time_ns + whole * _LINK_INTERVAL_NS
+            idx = int(np.searchsorted(time_ns, self._next_link_ns))
+
+    def _write_link(
+        self,
+        device_ns: int | None,
+        samples: int,
+        stats: LinkStats,
+        host_ns: int,
+        *,
+        rate: float | None = None,
+        unless_unchanged: bool = False,
+    ) -> None:
+        """One /link message at device_ns (None: before the first sample). rate None: samples
+        per device second since the previous /link (its rate again if no device time passed)."""
+        from_ns, from_samples = self._link_from
+        if device_ns is not None and device_ns > from_ns:
+            if rate is None:
+                rate = (samples - from_samples) / ((device_ns - from_ns) * 1e-9)
+            self._link_from = (device_ns, samples)
+        elif rate is None:
+            rate = self._last_link["sample_rate_hz"] if self._last_link else 0.0
+        started = host_ns if self.started_ns is None else self.started_ns
         values = {
-            "device_time_s": self.duration_s,
-            "elapsed_s": elapsed_s,
-            "samples": self.samples_written,
-            "sample_rate_hz": rate_hz,
+            "device_time_s": 0.0 if device_ns is None else float(self.device_seconds(device_ns)),
+            "elapsed_s": (host_ns - started) * 1e-9,
+            "samples": samples,
+            "sample_rate_hz": rate,
             **{name: getattr(stats, name) for name in LINK_COUNTERS},
             "loss_percent": stats.loss_percent,
         }
-        self._write_plain(layout.LINK, self._host_log_time(host_ns), values, host_ns)
+        unchanged = {k: v for k, v in values.items() if k != "elapsed_s"}
+        if unless_unchanged and unchanged == self._last_link:
+            return
+        self._last_link = unchanged
+        log_time = host_ns if device_ns is None else self._log_time(device_ns, host_ns)
+        self._write_plain(layout.LINK, log_time, values, host_ns)
+
+    def _host_time(self, host_ns: int) -> None:
+        if self.started_ns is None:
+            self.started_ns = host_ns
+        self._last_host_ns = host_ns
 
     # ---- durability ----
     def _flush_frames(self) -> None:
@@ -407,7 +496,7 @@ class RecordingWriter:
         )
         first = int(times[0]) if len(times) else (self._pending_truth_times[0])
         lt = first + (self._offset_ns or 0)
-        self._mcap.add_message(self._channels[layout.FRAMES.topic], lt, body, lt)
+        self._add(layout.FRAMES.topic, [lt], [body], [lt])
         self._pending_frames, self._pending_times = [], []
         self._pending_truth, self._pending_truth_times = [], []
         self._pending_count = 0
@@ -416,6 +505,7 @@ class RecordingWriter:
         """Closes the chunk and fsyncs: everything handled so far survives a crash."""
         if self._last_time_ns is not None:
             self._next_flush_ns = self._last_time_ns + _FLUSH_INTERVAL_NS
+            self._board_scene(self._last_time_ns)
         self._flush_frames()
         try:
             self._mcap.flush_chunk()
@@ -435,6 +525,13 @@ class RecordingWriter:
             return
         self._closed = True
         try:
+            if stats is not None and self.started_ns is not None:
+                # The last /link holds the link summary's counters (not again if it already
+                # does: a recording that ended at a whole second).
+                last = self._last_time_ns
+                self._write_link(
+                    last, self.samples_written, stats, self._last_host_ns, unless_unchanged=True
+                )
             self._flush_frames()
             if self.device is not None:  # repeated unchanged: the reader keeps one of each
                 self._mcap.add_metadata(layout.META_DEVICE, self._device_metadata)
