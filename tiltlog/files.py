@@ -44,6 +44,21 @@ def check_output_path(
     return path
 
 
+def check_distinct_outputs(outputs: dict[str, Path | str | None]) -> None:
+    """Each of a command's outputs (option name -> path; None: not asked for) is its own file:
+    one written over another would lose it, --force or not."""
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        key = Path(os.path.abspath(path))
+        if key in seen:
+            raise OutputError(
+                f"{path} is given to both {seen[key]} and {option}; give each output its own file."
+            )
+        seen[key] = option
+
+
 def _unwritable(path: Path) -> OutputError:
     return OutputError(
         f"{path} cannot be written: the folder {path.parent} is read-only for you; choose a "

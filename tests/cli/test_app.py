@@ -18,7 +18,10 @@ from tests.helpers.streams import board_stream
 from tiltlog import __version__
 from tiltlog.recording.session import Session
 
-COMMANDS = ("record", "ports", "simulate", "info", "replay", "tune", "export", "demo", "firmware")
+COMMANDS = (
+    "record", "ports", "simulate", "info", "replay", "tune", "export", "recover", "plot",
+    "layout", "demo", "firmware",
+)  # fmt: skip
 
 
 @pytest.fixture(scope="module")

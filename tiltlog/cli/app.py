@@ -18,8 +18,10 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
-from tiltlog.errors import Stopped, Terminated, TiltlogError
+from tiltlog.errors import ConfigError, Stopped, Terminated, TiltlogError
 from tiltlog.experiments import Experiment
+from tiltlog.files import check_distinct_outputs
+from tiltlog.outputs.figures.kinds import Kind  # no matplotlib: the --kind choices
 
 # What a signal that stops a command says when the command has nothing more particular to say.
 STOPPED = "the command did not finish, and no output file was left half-written."
@@ -277,6 +279,13 @@ def replay(
         ),
     ] = None,
     csv: Annotated[Path | None, typer.Option(help="CSV of the replayed series, for R.")] = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="A figure of the sweep (.png, .svg or .pdf): noise and step settling over one "
+            "or two swept parameters, best and default marked."
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option(help="Overwrite existing output files.")] = False,
 ) -> None:
     """Re-run filter configurations over recordings; print the study's metrics."""
@@ -292,6 +301,13 @@ def replay(
         metrics=split_names(metrics) if metrics else None,
         score_from_s=from_s,
     )
+    check_distinct_outputs({"--output": output, "--csv": csv, "--plot": plot})
+    if plot is not None:  # before any work: a figure that cannot be drawn or written
+        from tiltlog.outputs.figures.canvas import check_figure_path
+        from tiltlog.outputs.figures.sweep import sweep_problem
+
+        check_figure_path(plot, force=force, inputs=files)
+        sweep_problem(options.configs, options.filters)
     run = run_replay(
         ReplayRequest(
             files=tuple(files),
@@ -302,6 +318,12 @@ def replay(
         )
     )
     typer.echo(run.report(json_out))
+    if plot is not None:
+        from tiltlog.outputs.figures.sweep import plot_sweep
+
+        plot_sweep(run.results, plot, force=force)
+        if not json_out:  # stdout stays one JSON document
+            typer.echo(f"Wrote {plot}")
 
 
 @app.command()
@@ -335,6 +357,14 @@ def tune(
         ),
     ] = True,
     top: Annotated[int, typer.Option(help="How many of the best to list.")] = 10,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="A figure of the trade-off (.png, .svg or .pdf): every configuration's noise "
+            "against its response time, the Pareto front, the best and the default."
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing --plot file.")] = False,
 ) -> None:
     """Search the Kalman configuration space; print the best and the trade-off."""
     from tiltlog.errors import TuneError
@@ -344,8 +374,17 @@ def tune(
     options = TuneOptions(
         objective=objective, max_settling_s=max_settling, q=q, q_bias=q_bias, r=r, refine=refine
     )
+    if plot is not None:  # before any work
+        from tiltlog.outputs.figures.canvas import check_figure_path
+
+        check_figure_path(plot, force=force, inputs=files)
     result = run_tune(list(files), options, show_progress=sys.stderr.isatty())
     typer.echo(format_tune(result, top=top))
+    if plot is not None:  # also without a winner: the trade-off that exists
+        from tiltlog.outputs.figures.tradeoff import plot_tradeoff
+
+        plot_tradeoff(result, plot, force=force)
+        typer.echo(f"Wrote {plot}")
     if result.best is None:
         raise TuneError(no_winner_sentence(result))
 
@@ -393,6 +432,84 @@ def recover(
     typer.echo(result.summary())
     if result.lost:
         raise typer.Exit(EXIT_SOMETHING_LOST)
+
+
+@app.command()
+def layout(
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="The Foxglove layout file (JSON) to write.")
+    ] = Path("tiltlog-layout.json"),
+    replay_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--replay",
+            metavar="FILE.mcap",
+            help="A file tiltlog replay -o wrote: plot each of its /replay/… topics (default: "
+            "/replay/kalman, the topic of a replay of the default configuration).",
+        ),
+    ] = None,
+    form: Annotated[
+        str,
+        typer.Option(
+            "--format",
+            help="app: the form Foxglove's Layouts → Import from file… reads; sdk: "
+            "foxglove-sdk's foxglove.layouts form (its notebook and embedded viewers).",
+        ),
+    ] = "app",
+    force: Annotated[bool, typer.Option(help="Overwrite an existing output file.")] = False,
+) -> None:
+    """Write a Foxglove layout for tiltlog recordings: the angles, the replayed
+    configurations and link health plotted, the board in 3D, the log and the markers."""
+    from tiltlog.files import atomic_output, check_output_path
+    from tiltlog.outputs.foxglove_layout import FORMATS, layout_json, replayed_topics
+
+    if form not in FORMATS:
+        raise ConfigError(f"--format must be {' or '.join(FORMATS)}, not {form!r}.")
+    check_output_path(output, force=force, inputs=[replay_file] if replay_file else [])
+    text = layout_json(replayed_topics(replay_file) if replay_file else None, form=form)
+    with atomic_output(output, force=force) as out:
+        out.write(text.encode())
+    if form == "app":
+        typer.echo(
+            f"Wrote {output}: in Foxglove, Layouts → Import from file…, then open a recording."
+        )
+    else:
+        typer.echo(f"Wrote {output}: load it with foxglove.layouts (the SDK's form).")
+
+
+@app.command("plot")
+def plot_command(
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="FILE...",
+            help="Recordings: one, or the trials of one experiment, drawn together.",
+        ),
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="The figure to write, .png, .svg or .pdf (default: STEM-KIND.png beside the "
+            "first recording; STEM-trials-KIND.png for several).",
+        ),
+    ] = None,
+    kind: Annotated[
+        Kind | None,
+        typer.Option(
+            help="The figure to draw instead of the recordings' experiment's (noise for "
+            "static and long, accuracy for angles, steps for steps, wheel for wheel, series "
+            "for free)."
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing figure.")] = False,
+) -> None:
+    """Draw the study's figure of recordings: noise, accuracy, step responses, the wheel, or
+    the angle against time."""
+    from tiltlog.cli.plot import plot_files
+
+    typer.echo(plot_files(files, output=output, kind=kind, force=force))
 
 
 @app.command()

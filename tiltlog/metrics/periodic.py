@@ -14,7 +14,7 @@ sample rate: a smooth track has almost none, sample-to-sample noise shows up in 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -32,6 +32,22 @@ class PeriodicFit:
     phase_rad: float | None
     rms_residual_deg: float  # to the fitted sinusoid (or line)
     smoothness_deg: float  # RMS of the second difference
+    # What the fit was made of, for drawing it (tiltlog plot): not results, so not in the JSON
+    # (repr=False). The first sample's time (the fit's t = 0), the signed turn rate of a
+    # rotation, and the samples the fit and its residual cover (a rotation's steady part).
+    t0_s: float = field(default=0.0, repr=False)
+    rate_dps: float | None = field(default=None, repr=False)
+    fitted: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def angle_at(self, t: np.ndarray) -> np.ndarray:
+        """The fitted angle (unwrapped, degrees) at device times ``t``."""
+        rel = np.asarray(t, dtype=float) - self.t0_s
+        if self.kind == "rotation":
+            return self.offset_deg + (self.rate_dps or 0.0) * rel
+        w = 2 * math.pi * self.frequency_hz
+        return self.offset_deg + (self.amplitude_deg or 0.0) * np.sin(
+            w * rel + (self.phase_rad or 0.0)
+        )
 
 
 def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
@@ -55,7 +71,8 @@ def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
         return PeriodicFit(kind="rotation", frequency_hz=abs(float(slope)) / 360.0,
                            amplitude_deg=None, offset_deg=float(intercept), phase_rad=None,
                            rms_residual_deg=float(np.sqrt(np.mean(residual**2))),
-                           smoothness_deg=smoothness)  # fmt: skip
+                           smoothness_deg=smoothness, t0_s=float(times[0]),
+                           rate_dps=float(slope), fitted=steady)  # fmt: skip
     frequency = _refine(rel, values, _spectral_peak(rel, values))
     coefficients, residual = _sinusoid_fit(rel, values, frequency)
     c, s, offset = coefficients
@@ -67,6 +84,8 @@ def periodic_fit(t: np.ndarray, angle: np.ndarray) -> PeriodicFit:
         phase_rad=float(math.atan2(c, s)),  # A·sin(ωt + φ) = A·cos φ·sin ωt + A·sin φ·cos ωt
         rms_residual_deg=residual,
         smoothness_deg=smoothness,
+        t0_s=float(times[0]),
+        fitted=np.ones(times.size, dtype=bool),
     )
 
 
