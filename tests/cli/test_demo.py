@@ -19,6 +19,7 @@ from tests.helpers.cli import TILTLOG, assert_one_sentence_error, run
 from tests.helpers.realclients import check_mcap
 from tests.helpers.recordings import wait_for
 from tiltlog.experiments import Experiment
+from tiltlog.outputs import foxglove_layout
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +57,17 @@ def test_it_leaves_the_recordings_a_csv_and_a_replayed_mcap_foxglove_opens(demo)
     topics = {c["topic"] for c in report["channels"]}
     assert "/replay/kalman" in topics and "/tilt" in topics
     assert f"are in {folder}/." in stdout
+
+
+def test_it_ends_by_naming_its_figures_and_its_layout(demo):
+    folder, stdout = demo
+    figures = [f"{e.value}.png" for e in Experiment.study()]
+    assert stdout.splitlines()[-2] == "Figures: " + ", ".join(figures) + "."
+    for name in figures:  # each the study's figure of that experiment's kind
+        assert (folder / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    assert "tiltlog-layout.json (for Foxglove" in stdout
+    # the layout tiltlog layout writes, in the form Foxglove imports
+    assert (folder / "tiltlog-layout.json").read_text() == foxglove_layout.layout_json()
 
 
 def test_its_acc_noise_is_the_studys_metric_computed_from_its_own_csv(demo):

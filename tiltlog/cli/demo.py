@@ -2,8 +2,9 @@
 
 Each trial is recorded through the same path as a real board (sim:// port → decoder →
 recorder), replayed with the default filter, and summarised in the study's form beside the
-study's own numbers. The folder it names keeps the recordings, a CSV of one trial (for R) and a
-replayed MCAP (for Foxglove).
+study's own numbers. The folder it names keeps the recordings, a CSV of one trial (for R), a
+replayed MCAP and a layout (for Foxglove), and the study's figure of each experiment, drawn
+from its trials (tiltlog plot).
 
 Every trial counts whole or not at all: a recording cut short by Ctrl-C or SIGTERM is not kept
 (tiltlog.cli.simulate), and the demo stops there, saying so, rather than compare a part of a
@@ -32,13 +33,17 @@ class DemoResult:
     results: tuple[TrialResult, ...]
     csv: Path
     replayed: Path
+    layout: Path
+    figures: tuple[Path, ...]  # one per experiment, of its trials
 
     def report(self) -> str:
         lines = [format_results(self.results), "", study_comparison(self.results), ""]
         lines.append(
-            f"Recordings, {self.csv.name} (for R) and {self.replayed.name} (for "
-            f"Foxglove) are in {self.folder}/."
+            f"Recordings, {self.csv.name} (for R), {self.replayed.name} and "
+            f"{self.layout.name} (for Foxglove: Layouts → Import from file…) are in "
+            f"{self.folder}/."
         )
+        lines.append("Figures: " + ", ".join(p.name for p in self.figures) + ".")
         lines.append(
             "Next: tiltlog info FILE · tiltlog replay FILE --q 1e-4:1e-2:9log · "
             "tiltlog tune FILE… --objective truth"
@@ -78,7 +83,10 @@ def run_demo(
     show_progress: bool | None = None,
 ) -> DemoResult:
     from tiltlog.cli.simulate import simulate_to_file
+    from tiltlog.files import atomic_output
     from tiltlog.outputs.export import ExportOptions, export_csv
+    from tiltlog.outputs.figures.study import PlotRequest, plot_recordings
+    from tiltlog.outputs.foxglove_layout import layout_json
     from tiltlog.outputs.replay_mcap import write_replay_mcap
 
     if trials < 1:
@@ -112,6 +120,16 @@ def run_demo(
         wheel = next(r for r in results if r.experiment == Experiment.WHEEL and r.trial == 1)
         recording = open_recording(folder / "wheel-trial1.mcap")
         write_replay_mcap(recording, wheel, replayed_path, force=True)
+        layout = folder / "tiltlog-layout.json"
+        with atomic_output(layout, force=True) as out:
+            out.write(layout_json().encode())
+        figures = []
+        with progress("demo: figures", total=len(Experiment.study()), enabled=show) as step:
+            for experiment in Experiment.study():
+                files = tuple(folder / f"{experiment}-trial{t}.mcap" for t in range(1, trials + 1))
+                request = PlotRequest(files=files, output=folder / f"{experiment}.png", force=True)
+                figures.append(plot_recordings(request).path)
+                step()
     except (Stopped, KeyboardInterrupt, Terminated) as err:
         raise Stopped(
             Stopped.signal_of(err),
@@ -123,7 +141,7 @@ def run_demo(
             f"The demo cannot write in {folder} ({err.strerror or err}); give --folder a "
             "folder you can write to."
         ) from err
-    return DemoResult(folder, tuple(results), csv, replayed_path)
+    return DemoResult(folder, tuple(results), csv, replayed_path, layout, tuple(figures))
 
 
 def _make_folder(folder: Path, *, force: bool) -> None:
