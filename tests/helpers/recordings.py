@@ -23,6 +23,23 @@ from tiltlog.wire.decoder import StreamDecoder
 HOST_T0 = 1_765_000_000_000_000_000
 
 
+def simulated_on_first_use(folder: Path, scenarios: dict[str, tuple[str, dict[str, str]]]):
+    """path(name): the simulated recording of scenarios[name] = (scenario, options) in folder,
+    made the first time it is asked for (a fixture's tests that need none of them pay nothing)."""
+    from tiltlog.cli.simulate import simulate_to_file
+
+    made: dict[str, Path] = {}
+
+    def path(name: str) -> Path:
+        if name not in made:
+            scenario, options = scenarios[name]
+            made[name] = Path(folder) / f"{name}.mcap"
+            simulate_to_file(scenario, made[name], options=options)
+        return made[name]
+
+    return path
+
+
 def record_bytes(path, data: bytes, *, chunk: int = 997, session=None):
     """Feeds data in odd-sized chunks, as a port would deliver it."""
     decoder = StreamDecoder()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers.cli import assert_one_sentence_error, run
-from tiltlog.cli.simulate import simulate_to_file
+from tests.helpers.recordings import simulated_on_first_use
 from tiltlog.errors import TuneError
 from tiltlog.kalman import KalmanConfig, kalman_filter
 from tiltlog.metrics.noise import kalman_convergence, settled_mask
@@ -37,17 +37,7 @@ SCENARIOS = {  # name -> (scenario, options): the issue's `tiltlog simulate … 
 
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("tune")
-    made = {}
-
-    def path(name: str):
-        if name not in made:
-            scenario, options = SCENARIOS[name]
-            made[name] = folder / f"{name}.mcap"
-            simulate_to_file(scenario, made[name], options=options)
-        return made[name]
-
-    return path
+    return simulated_on_first_use(tmp_path_factory.mktemp("tune"), SCENARIOS)
 
 
 def one(value: float) -> str:

@@ -23,7 +23,8 @@ _SIGNAL_NAMES = {
 }
 
 
-def _name(estimate: str) -> str:
+def estimate_name(estimate: str) -> str:
+    """An estimate as the tables (and the figures) name it: angle_kalman, kalman q=…, …"""
     if estimate == "kalman":
         return "angle_kalman"
     return _SIGNAL_NAMES.get(estimate, estimate.replace("kalman[", "kalman ").rstrip("]"))
@@ -48,7 +49,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join("  " + line for line in lines)
 
 
-def _labels(trials: Sequence[TrialResult]) -> list[str]:
+def trial_labels(trials: Sequence[TrialResult]) -> list[str]:
     """How each trial is named in tables: "trial N", or its file where trial numbers repeat
     (several files that all say trial 1)."""
     if len({r.trial for r in trials}) == len(trials):
@@ -96,7 +97,7 @@ def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str
     trials = sorted(trials, key=lambda r: (r.trial, str(r.path)))
     n = len(trials)
     head = [f"{experiment.title}: {n} trial{'s' * (n != 1)}"]
-    for label, r in zip(_labels(trials), trials):
+    for label, r in zip(trial_labels(trials), trials):
         where = "" if label in (r.path.name, str(r.path)) else f" {r.path}"
         head.append(f"  {label}:{where} — {r.n_samples} samples, {r.duration_s:.1f} s")
     parts = ["\n".join(head)]
@@ -106,7 +107,7 @@ def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str
         if formatter is not None:
             parts.append(formatter(experiment, trials))
     notes = []
-    for label, r in zip(_labels(trials), trials):
+    for label, r in zip(trial_labels(trials), trials):
         if r.board_match is not None:
             notes.append(f"  {label}: {r.board_match.sentence()}")
         notes.extend(f"  {label}: WARNING: {w}" for w in r.warnings)
@@ -116,7 +117,7 @@ def _format_experiment(experiment: Experiment, trials: list[TrialResult]) -> str
 
 
 def _trial_columns(trials) -> list[str]:
-    return _labels(trials) if len(trials) > 1 else []
+    return trial_labels(trials) if len(trials) > 1 else []
 
 
 def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
@@ -128,7 +129,8 @@ def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
     marks = _marks(trials, lambda r, label: r.metrics["noise"][label].std_iqr)
     for est in _estimates(trials):
         stats = [r.metrics["noise"][est] for r in trials]
-        row = [_name(est) + marks.get(est, ""), _f(max(r.noise_from_s[est] for r in trials), 1)]
+        settled = max(r.noise_from_s[est] for r in trials)
+        row = [estimate_name(est) + marks.get(est, ""), _f(settled, 1)]
         if len(trials) > 1:
             row += [_f(s.std_iqr) for s in stats]
         row += [
@@ -150,7 +152,7 @@ def _noise(experiment: Experiment, trials: list[TrialResult]) -> str:
 def _drift(experiment: Experiment, trials: list[TrialResult]) -> str:
     header = ["trial", "gyro slope °/min", "change °", "Kalman bias °/s", "bias as °/min"]
     rows = []
-    for label, r in zip(_labels(trials), trials):
+    for label, r in zip(trial_labels(trials), trials):
         d = r.metrics["drift"]
         rows.append(
             [
@@ -176,7 +178,7 @@ def _drift(experiment: Experiment, trials: list[TrialResult]) -> str:
 
 def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
     ests = _estimates(trials)
-    header = ["reference °", *[_name(e) for e in ests]]
+    header = ["reference °", *[estimate_name(e) for e in ests]]
     errors: dict[float, dict[str, list[float]]] = {}
     spread: dict[float, dict[str, list[float]]] = {}
     for r in trials:
@@ -217,7 +219,7 @@ def _steps(experiment: Experiment, trials: list[TrialResult]) -> str:
         steps = [s for r in trials for s in r.metrics["steps"][est]]
         rows.append(
             [
-                _name(est) + marks.get(est, ""),
+                estimate_name(est) + marks.get(est, ""),
                 str(len(steps)),
                 _f(_mean([s.rise_time_s for s in steps])),
                 _f(_mean([s.settling_time_s for s in steps])),
@@ -238,7 +240,7 @@ def _periodic(experiment: Experiment, trials: list[TrialResult]) -> str:
         fits = [r.metrics["periodic"][est] for r in trials]
         rows.append(
             [
-                _name(est),
+                estimate_name(est),
                 fits[0].kind,
                 _f(_mean([f.frequency_hz for f in fits]), 4),
                 _f(_mean([f.amplitude_deg for f in fits])),
@@ -259,7 +261,7 @@ def _truth(experiment: Experiment, trials: list[TrialResult]) -> str:
         cmp = [r.metrics["truth"][est] for r in trials]
         rows.append(
             [
-                _name(est) + marks.get(est, ""),
+                estimate_name(est) + marks.get(est, ""),
                 _f(_mean([c.rmse_deg for c in cmp])),
                 _f(_mean([c.max_abs_error_deg for c in cmp])),
                 _f(_mean([c.mean_error_deg for c in cmp])),
@@ -271,7 +273,7 @@ def _truth(experiment: Experiment, trials: list[TrialResult]) -> str:
 
 def _axis(experiment: Experiment, trials: list[TrialResult]) -> str:
     lines = ["Gyro axis check"]
-    for label, r in zip(_labels(trials), trials):
+    for label, r in zip(trial_labels(trials), trials):
         lines.append(f"  {label}: {r.metrics['axis'].message}")
     return "\n".join(lines)
 

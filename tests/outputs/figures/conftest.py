@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tiltlog.cli.simulate import simulate_to_file
+from tests.helpers.recordings import simulated_on_first_use
 
 RECORDINGS = {  # name -> (scenario, options)
     "static": ("static", {"seed": "1", "duration": "12"}),
@@ -20,23 +20,4 @@ RECORDINGS = {  # name -> (scenario, options)
 @pytest.fixture(scope="session")
 def recording(tmp_path_factory):
     """recording(name) -> the path of that simulated recording, made on first use."""
-    folder = tmp_path_factory.mktemp("figures")
-    made = {}
-
-    def path(name: str):
-        if name not in made:
-            scenario, options = RECORDINGS[name]
-            made[name] = folder / f"{name}.mcap"
-            simulate_to_file(scenario, made[name], options=options)
-        return made[name]
-
-    return path
-
-
-@pytest.fixture(autouse=True)
-def _close_figures():
-    """The figures a test built are closed after it (matplotlib warns past 20 open)."""
-    yield
-    from tiltlog.outputs.figures import canvas
-
-    canvas.pyplot().close("all")
+    return simulated_on_first_use(tmp_path_factory.mktemp("figures"), RECORDINGS)

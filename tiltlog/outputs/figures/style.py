@@ -13,7 +13,7 @@ import numpy as np
 
 from tiltlog.estimation.angles import HALF_TURN_DEG, wrap_deg
 from tiltlog.metrics.holds import Hold
-from tiltlog.outputs.report import _name
+from tiltlog.outputs.report import estimate_name
 
 # In the order legends and panels list them; "zorder" is the drawing order, back to front: the
 # noisy accelerometer behind, the filters on top. The board's filter is a broad pale band under
@@ -42,7 +42,7 @@ TIME = "time (s)"
 
 def label(name: str) -> str:
     """An estimate's name as the replay tables print it."""
-    return _name(name)
+    return estimate_name(name)
 
 
 def ordered(names: Iterable[str]) -> list[str]:

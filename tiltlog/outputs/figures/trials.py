@@ -16,7 +16,7 @@ import numpy as np
 
 from tiltlog.errors import ReplayError
 from tiltlog.outputs.figures.kinds import Kind
-from tiltlog.outputs.report import _labels
+from tiltlog.outputs.report import trial_labels
 from tiltlog.recording.reader import Marker, Recording
 from tiltlog.replay import (
     ReplayInputs,
@@ -78,7 +78,7 @@ def load_trials(recordings: Sequence[Recording], kind: Kind) -> tuple[PlotTrial,
         except ReplayError as err:
             raise ReplayError(_for_plot(str(err))) from err
         loaded.append((inputs, result, tuple(recording.load_markers())))
-    names = _labels([result for _, result, _ in loaded])
+    names = trial_labels([result for _, result, _ in loaded])
     return tuple(
         PlotTrial(
             inputs=inputs,
