@@ -170,13 +170,22 @@ def frame_crc(buf, length):
 
 
 class Encoder:
-    """Builds frames into buffers allocated once; numbers them with the sequence counter."""
+    """Builds frames into buffers allocated once; numbers them with the sequence counter.
+
+    sample() and status() run in the board's loop and allocate nothing but the CRC's int (a
+    long int on the board whenever the CRC is 2**30 or more): the views they pack and return
+    are made here, once. (crc32 is unsigned on CPython 3 and MicroPython: no mask needed.)
+    """
 
     def __init__(self):
         self.seq = 0
         self._frame = bytearray(MAX_FRAME)
+        self._frame_view = memoryview(self._frame)
+        self._status_view = self._frame_view[: OVERHEAD + STATUS_SIZE]
+        self._status_crc_view = self._frame_view[2 : HEADER_SIZE + STATUS_SIZE]
         self._sample = bytearray(SAMPLE_FRAME_SIZE)
         self._sample_view = memoryview(self._sample)
+        self._sample_crc_view = self._sample_view[2 : SAMPLE_FRAME_SIZE - CRC_SIZE]
         self._sample[0] = SYNC0
         self._sample[1] = SYNC1
         self._sample[2] = SAMPLE_SIZE
@@ -193,8 +202,9 @@ class Encoder:
         buf[1] = SYNC1
         struct.pack_into(HEADER_FMT, buf, 2, payload_len, ftype, seq)
         length = OVERHEAD + payload_len
-        struct.pack_into("<I", buf, length - CRC_SIZE, frame_crc(buf, length))
-        return memoryview(buf)[:length]
+        view = self._frame_view if buf is self._frame else memoryview(buf)
+        struct.pack_into("<I", buf, length - CRC_SIZE, crc32(view[2 : length - CRC_SIZE]))
+        return view[:length]
 
     def frame(self, ftype, payload, seq=None):
         """A frame of any type around payload bytes (at most MAX_PAYLOAD)."""
@@ -212,10 +222,12 @@ class Encoder:
     def sample(self, t_us, raw14, angle):
         """A SAMPLE frame; raw14 is the 14-byte burst read, copied as is (fast path)."""
         buf = self._sample
-        struct.pack_into("<HI", buf, 4, self._next_seq(), t_us)
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFFFF
+        struct.pack_into("<HI", buf, 4, seq, t_us)
         buf[10:24] = raw14
         struct.pack_into("<f", buf, 24, angle)
-        struct.pack_into("<I", buf, 28, crc32(self._sample_view[2:28]) & 0xFFFFFFFF)
+        struct.pack_into("<I", buf, 28, crc32(self._sample_crc_view))
         return self._sample_view
 
     def hello(self, info):
@@ -224,7 +236,17 @@ class Encoder:
 
     def status(self, values):
         """A STATUS frame from a dict holding every name in STATUS_FIELDS."""
-        return self.packed(STATUS, STATUS_FMT, *[values[name] for name in STATUS_FIELDS])
+        # Field by field (all u32, STATUS_FMT): no list and no *args for the board to allocate.
+        buf = self._frame
+        offset = HEADER_SIZE
+        for name in STATUS_FIELDS:
+            struct.pack_into("<I", buf, offset, values[name])
+            offset += 4
+        buf[0] = SYNC0
+        buf[1] = SYNC1
+        struct.pack_into(HEADER_FMT, buf, 2, STATUS_SIZE, STATUS, self._next_seq())
+        struct.pack_into("<I", buf, HEADER_SIZE + STATUS_SIZE, crc32(self._status_crc_view))
+        return self._status_view
 
     def ack(self, cmd_type, cmd_seq):
         return self.packed(ACK, ACK_FMT, cmd_type, cmd_seq)

@@ -19,14 +19,21 @@ except ImportError:  # on the host, as the package tiltlog.firmware
     from . import kalman, mpu6050
 
 try:
+    from micropython import const
     from micropython import kbd_intr as _kbd_intr
 except ImportError:  # CPython: there is no Ctrl-C hook to move out of the way
+
+    def const(value):
+        return value
 
     def _kbd_intr(char):
         pass
 
 
 _unpack_from = struct.unpack_from
+_RATE_SLOTS = const(256)  # gyro rates kept by raw count (Firmware._set_axes)
+_RATE_MASK = const(255)
+_U32_SMALL = const(0x3FFFFFFF)  # the largest int the board holds without a long int
 _SAMPLE_FRAME_SIZE = bp.SAMPLE_FRAME_SIZE
 _MAX_CALIB_SAMPLES = 10000  # CMD_CALIBRATE blocks the loop: at most ~10 s at 1 kHz
 
@@ -46,6 +53,12 @@ def _f32(x):
     # Round to float32: a no-op on the board; on CPython it makes the filter run with exactly
     # the parameters HELLO reports (f32 fields), so a host replay can start from them.
     return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def _u32(n):
+    # n & 0xFFFFFFFF: on the board the mask is a long int and so is the result, so it is
+    # applied only where it changes n (a counter that has outgrown the small ints).
+    return n if 0 <= n <= _U32_SMALL else n & 0xFFFFFFFF
 
 
 def _period_us(rate_hz):
@@ -103,6 +116,8 @@ class Firmware:
         self._set_axes()
         self._deadline = 0
         self._prev_t = 0
+        self._dt_us = -1  # the latest sample interval, in us and as dt in s: a fixed rate
+        self._dt = 0.0  # repeats it, and dt is then the same float, not a new one each sample
         self._first = True  # the next sample (re)starts the filter from its accelerometer angle
         self._status_due = 0
         self._last_log = None
@@ -113,17 +128,38 @@ class Firmware:
             self._status[name] = 0
 
     def _set_axes(self):
-        # Everything a sample needs, in one tuple: one attribute load in step().
+        # Everything a sample needs, in one tuple: one attribute load in step(). The axes are
+        # byte offsets into the burst read (big-endian int16 x7; gx is the 5th), read there as
+        # ints: struct.unpack_from would allocate a 7-tuple per sample on the board.
         cfg = self.cfg
         axis = cfg["gyro_axis"]
+        sign = cfg["gyro_sign"]
+        self._gyro_bias = self.bias[axis]
+        # rate = sign * (g - bias) / lsb: for sign +-1 that is (g - bias) / (sign * lsb) to the
+        # bit (negation is exact and x / -y is -(x / y)), with one float allocation fewer.
+        self._gyro_divisor = sign * self.gyro_lsb if sign == 1 or sign == -1 else None
+        # The rate is a function of the raw count g alone until the next calibration: the
+        # latest rate of each g modulo 256 is kept, so a count seen again (a board at rest, or
+        # turning steadily, repeats its counts) is a lookup, not two more floats on the heap.
+        num = 2 * cfg["acc_num_axis"]
+        den = 2 * cfg["acc_den_axis"]
+        gyro = 2 * (4 + axis)
         self._axes = (
-            cfg["acc_num_axis"],
-            cfg["acc_den_axis"],
-            4 + axis,  # gx is the 5th int16 of the burst read
-            cfg["gyro_sign"],
-            self.bias[axis],
-            self.gyro_lsb,
+            num,
+            num + 1,
+            den,
+            den + 1,
+            gyro,
+            gyro + 1,
+            [None] * _RATE_SLOTS,  # the count g held in each slot
+            [0.0] * _RATE_SLOTS,  # its rate
         )
+
+    def _gyro_rate(self, g):
+        divisor = self._gyro_divisor
+        if divisor is None:
+            return self.cfg["gyro_sign"] * (g - self._gyro_bias) / self.gyro_lsb
+        return (g - self._gyro_bias) / divisor
 
     # ---- start-up ----
 
@@ -241,16 +277,29 @@ class Firmware:
         except OSError as err:
             self._i2c_failed(now, err)
         else:
-            num, den, gi, sign, bias, lsb = self._axes
-            v = _unpack_from(">7h", raw)
-            acc = degrees(atan2(v[num], v[den]))
-            rate = sign * (v[gi] - bias) / lsb
+            num, num_lo, den, den_lo, gyro, gyro_lo, counts, rates = self._axes
+            # Big-endian int16 from two bytes: ((hi << 8 | lo) ^ 0x8000) - 0x8000 extends the sign.
+            a = ((raw[num] << 8 | raw[num_lo]) ^ 0x8000) - 0x8000
+            b = ((raw[den] << 8 | raw[den_lo]) ^ 0x8000) - 0x8000
+            g = ((raw[gyro] << 8 | raw[gyro_lo]) ^ 0x8000) - 0x8000
+            acc = degrees(atan2(a, b))
+            slot = g & _RATE_MASK
+            if counts[slot] == g:
+                rate = rates[slot]
+            else:
+                rate = self._gyro_rate(g)
+                counts[slot] = g
+                rates[slot] = rate
             if self._first:
                 self._first = False
                 self.filter.reset(acc)
                 angle = acc
             else:
-                angle = self._update(acc, rate, ticks_diff(now, self._prev_t) / 1e6)
+                interval = ticks_diff(now, self._prev_t)
+                if interval != self._dt_us:
+                    self._dt_us = interval
+                    self._dt = interval / 1e6
+                angle = self._update(acc, rate, self._dt)
             self._prev_t = now
             if self._write(self._encode_sample(now, raw, angle)) == _SAMPLE_FRAME_SIZE:
                 self.samples += 1
@@ -436,12 +485,12 @@ class Firmware:
         self._last_ms = ms
         st = self._status
         st["t_us"] = now
-        st["uptime_ms"] = self.uptime_ms & 0xFFFFFFFF
-        st["samples"] = self.samples & 0xFFFFFFFF
-        st["overruns"] = self.overruns & 0xFFFFFFFF
-        st["i2c_errors"] = self.i2c_errors & 0xFFFFFFFF
-        st["dropped"] = self.dropped & 0xFFFFFFFF
-        st["loop_max_us"] = self.loop_max_us & 0xFFFFFFFF
+        st["uptime_ms"] = _u32(self.uptime_ms)
+        st["samples"] = _u32(self.samples)
+        st["overruns"] = _u32(self.overruns)
+        st["i2c_errors"] = _u32(self.i2c_errors)
+        st["dropped"] = _u32(self.dropped)
+        st["loop_max_us"] = _u32(self.loop_max_us)
         self.loop_max_us = 0
         self._send(self.encoder.status(st))
 
@@ -453,24 +502,37 @@ class Firmware:
                 self._led_off()
 
 
-class BoardPort:
-    """USB serial on the board: raw writes that never block, reads that never wait."""
+def _ready(poller):
+    # poll() returns a new list (and a tuple per ready stream) each call: twice a sample on
+    # the board. ipoll() hands back the poller itself as the iterator and reuses one tuple.
+    for _ in poller.ipoll(0):
+        return True
+    return False
 
-    def __init__(self):
+
+class BoardPort:
+    """USB serial on the board: raw writes that never block, reads that never wait.
+
+    stdin and stdout default to sys.stdin and sys.stdout; the tests pass their own streams.
+    """
+
+    def __init__(self, stdin=None, stdout=None):
         import select
         import sys
 
-        self._out = sys.stdout.buffer  # raw: print() would turn \n into \r\n
-        self._in = sys.stdin.buffer
+        stdin = sys.stdin if stdin is None else stdin
+        stdout = sys.stdout if stdout is None else stdout
+        self._out = getattr(stdout, "buffer", stdout)  # raw: print() would turn \n into \r\n
+        self._in = getattr(stdin, "buffer", stdin)
         self._can_write = select.poll()
-        self._can_write.register(sys.stdout, select.POLLOUT)
+        self._can_write.register(stdout, select.POLLOUT)
         self._can_read = select.poll()
-        self._can_read.register(sys.stdin, select.POLLIN)
+        self._can_read.register(stdin, select.POLLIN)
         self._buf = bytearray(64)
         self._prev = -1
 
     def write(self, buf):
-        if not self._can_write.poll(0):
+        if not _ready(self._can_write):
             return None  # the host is not reading; the caller counts the frame as dropped
         return self._out.write(buf)
 
@@ -480,7 +542,7 @@ class BoardPort:
         n = 0
         buf = self._buf
         prev = self._prev
-        while n < len(buf) and self._can_read.poll(0):
+        while n < len(buf) and _ready(self._can_read):
             byte = self._in.read(1)
             if not byte:
                 break

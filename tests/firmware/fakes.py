@@ -150,3 +150,58 @@ class FakeLED:
     @property
     def lit(self):
         return bool(self.states) and self.states[-1] == 1
+
+
+class QuietBus(FakeMPU6050Bus):
+    """FakeMPU6050Bus whose data reads allocate nothing, for counting the firmware's own heap use.
+
+    The reads cycle through the first `period` raw_values(), packed once into one bytearray and
+    copied into the driver's buffer byte by byte (ints only: no tuple, no slice, no list).
+    """
+
+    def __init__(self, period=256):
+        super().__init__()
+        self.period = period
+        self.table = bytearray(14 * period)
+        for k in range(period):
+            struct.pack_into(">7h", self.table, 14 * k, *raw_values(k))
+
+    def readfrom_mem_into(self, addr, reg, buf):
+        if reg != ACCEL_XOUT_H or len(buf) != 14:
+            return super().readfrom_mem_into(addr, reg, buf)
+        table = self.table
+        start = 14 * (self.reads % self.period)
+        self.reads += 1
+        for i in range(14):
+            buf[i] = table[start + i]
+
+
+class TableBus(QuietBus):
+    """QuietBus that copies each read in one slice (a view allocated per read): for timing,
+    where the byte-by-byte copy would cost as much as the step being timed."""
+
+    def __init__(self, period=256):
+        super().__init__(period)
+        self.view = memoryview(self.table)
+
+    def readfrom_mem_into(self, addr, reg, buf):
+        if reg != ACCEL_XOUT_H or len(buf) != 14:
+            return super().readfrom_mem_into(addr, reg, buf)
+        start = 14 * (self.reads % self.period)
+        self.reads += 1
+        buf[0:14] = self.view[start : start + 14]
+
+
+class QuietPort:
+    """A port that counts what is written and keeps none of it (FakePort's bytearray grows)."""
+
+    def __init__(self):
+        self.written = 0
+
+    def write(self, buf):
+        n = len(buf)
+        self.written += n
+        return n
+
+    def read(self):
+        return None

@@ -103,3 +103,49 @@ def run_loop(main, fakes, n=50):
             times.append(struct.unpack_from("<I", out, i + 6)[0])
         i += size
     return times, fw.overruns
+
+
+def streaming(main, fakes, rate_hz=100, jitter_us=0, bus=None):
+    """A Firmware streaming from the allocation-free fakes, and a step function for it.
+
+    Each call of the step function is one loop iteration followed by the wait to its deadline,
+    plus `k % (jitter_us + 1)` us of wake-up lateness for the k-th sample (0: dt never varies).
+    """
+    clock = fakes.FakeClock()
+    port = fakes.QuietPort()
+    fw = main.Firmware(
+        bus or fakes.QuietBus(),
+        clock,
+        port,
+        config={"calib_samples": 4, "sample_rate_hz": rate_hz, "spin_us": 0, "autostart": True},
+    )
+    fw.start()
+    jitter = jitter_us + 1
+
+    def step():
+        clock.advance_to(fw.step())
+        clock.sleep_us(fw.samples % jitter)
+
+    return fw, step
+
+
+def heap_per_sample(main, fakes, gc, samples=1000, warmup=1500, rate_hz=100, jitter_us=0):
+    """Heap bytes the firmware allocates per SAMPLE sent, counted with the collector off.
+
+    MicroPython only (gc.mem_alloc). The warm-up lets the filter's covariance settle, as it
+    does in the first seconds of a recording; STATUS frames (one a second) are included.
+    """
+    fw, step = streaming(main, fakes, rate_hz, jitter_us)
+    while fw.samples < warmup:
+        step()
+    gc.collect()
+    gc.disable()
+    try:
+        first = fw.samples
+        before = gc.mem_alloc()
+        while fw.samples - first < samples:
+            step()
+        used = gc.mem_alloc() - before
+    finally:
+        gc.enable()
+    return used / (fw.samples - first)

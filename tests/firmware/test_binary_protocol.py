@@ -173,3 +173,41 @@ def test_reader_survives_a_flood_of_garbage():
 
 def test_unpack_text_replaces_bad_utf8():
     assert bp.unpack_text(b"\x02ok\xff", 1) == "ok?"
+
+
+def independent_frame(ftype, seq, payload):
+    """A frame built from docs/protocol.md alone: sync, LEN TYPE SEQ, payload, CRC-32 of those."""
+    body = struct.pack("<BBH", len(payload), ftype, seq) + payload
+    return b"\xa5\x5a" + body + struct.pack("<I", crc32(body))
+
+
+@given(
+    st.lists(st.integers(0, 2**32 - 1), min_size=7, max_size=7),
+    st.integers(0, 65535),
+)
+def test_status_is_packed_field_by_field_into_the_documented_bytes(values, seq):
+    # status() packs each u32 itself (no list, no *args on the board): the same bytes as
+    # struct.pack(STATUS_FMT, ...) in a frame, for any u32 (CRCs and fields past 2**30 too).
+    enc = bp.Encoder()
+    enc.seq = seq
+    frame = bytes(enc.status(dict(zip(bp.STATUS_FIELDS, values))))
+    assert frame == independent_frame(bp.STATUS, seq, struct.pack(bp.STATUS_FMT, *values))
+    assert bp.STATUS_FMT == "<" + "I" * len(bp.STATUS_FIELDS)  # what status() relies on
+
+
+@given(
+    st.integers(0, 2**30 - 1),
+    st.binary(min_size=14, max_size=14),
+    st.floats(-1e6, 1e6, width=32),
+    st.integers(0, 65535),
+)
+def test_sample_is_the_documented_bytes(t_us, raw14, angle, seq):
+    enc = bp.Encoder()
+    enc.seq = seq
+    frame = bytes(enc.sample(t_us, bytearray(raw14), angle))
+    payload = struct.pack(bp.SAMPLE_FMT, t_us, raw14, angle)
+    assert frame == independent_frame(bp.SAMPLE, seq, payload)
+    # A frame built in between (in the encoder's other buffer) leaves the next SAMPLE whole.
+    assert bytes(enc.ack(1, 2)) == independent_frame(bp.ACK, (seq + 1) & 0xFFFF, b"\x01\x02\x00")
+    again = bytes(enc.sample(t_us, bytearray(raw14), angle))
+    assert again == independent_frame(bp.SAMPLE, (seq + 2) & 0xFFFF, payload)

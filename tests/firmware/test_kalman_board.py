@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import struct
 from fractions import Fraction
 from pathlib import Path
@@ -188,3 +189,65 @@ with open("/out.bin", "wb") as f:
     assert list(board) == [kal.update(*step) for step in inputs]
     assert min(board) < -179.0 and max(board) > 179.0  # 15 turns: it folded every 2 s
     assert all(-180.0 <= a < 180.0 for a in board)
+
+
+def settling_inputs(n, dt, f=float):
+    """n steps of a slowly tilting board at a fixed dt, as f (float, or numpy.float32)."""
+    return [
+        (
+            f(10.0 * math.sin(i / 300.0) + ((i * 7919) % 13 - 6) * 0.01),
+            f(2.0 + (i % 7) * 0.1),
+            f(dt),
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.mark.parametrize("f", [float, np.float32], ids=["float64", "float32"])
+def test_the_settled_covariance_is_reused_bit_for_bit(f):
+    # At a fixed dt P reaches a fixed point of its own recursion, to the bit (float32 after
+    # ~500 steps at 100 Hz, float64 ~1150); from there update() reuses P, K0 and K1. Every
+    # angle and the whole state must still be the literal equations', exactly.
+    q = (f(0.001), f(0.003), f(0.03))
+    inputs = settling_inputs(3000, 0.01, f)
+    kal = kalman.Kalman(*q)
+    kal.reset(f(1.0))
+    mine = [kal.update(*step) for step in inputs]
+    assert kal._settled_dt == f(0.01)  # it did settle, so the reuse was exercised
+    theirs, s = literal(f(1.0), q, inputs)
+    assert mine == theirs
+    assert all(type(a) is f for a in mine)
+    assert (kal.bias, kal.p00, kal.p01, kal.p10, kal.p11) == (
+        s["bias"],
+        s["P"][0][0],
+        s["P"][0][1],
+        s["P"][1][0],
+        s["P"][1][1],
+    )
+
+
+def test_a_new_dt_parameter_or_reset_leaves_the_settled_covariance():
+    # Each of these changes what P converges to: the filter must compute it again, as the
+    # literal equations do from the same state.
+    q = (0.001, 0.003, 0.03)
+    kal = kalman.Kalman(*q)
+    kal.reset(1.0)
+    s = {"angle": 1.0, "bias": 0.0, "P": [[0.0, 0.0], [0.0, 0.0]]}
+    s["q_angle"], s["q_bias"], s["r_measure"] = q
+
+    def both(inputs):
+        for step in inputs:
+            mine = kal.update(*step)
+            streams.literal_kalman_step(s, *step)
+            assert mine == fold_one_turn(s["angle"])
+            s["angle"] = mine
+
+    both(settling_inputs(2000, 0.01))
+    assert kal._settled_dt == 0.01
+    both(settling_inputs(5, 0.0101) + settling_inputs(1500, 0.01))  # another dt, then back
+    kal.q_angle = s["q_angle"] = 0.002  # a parameter (CMD_SET_FILTER sets them like this)
+    assert kal._settled_dt is None
+    both(settling_inputs(2000, 0.01))
+    assert kal._settled_dt == 0.01
+    kal.reset(5.0)
+    assert kal._settled_dt is None and (kal.p00, kal.p11) == (0.0, 0.0)

@@ -380,3 +380,53 @@ def test_run_moves_ctrl_c_out_of_the_way_and_restores_it(monkeypatch):
     port.feed(cmd(bp.CMD_EXIT))
     fw.run()  # returns by itself: CMD_EXIT
     assert calls == [-1, 3, -1, 3] and not fw.running
+
+
+# ---- per-sample arithmetic without heap allocations (issue 13) ----
+
+
+def bits(x):
+    return struct.pack("<d", x)  # tells -0.0 from 0.0, which == does not
+
+
+@pytest.mark.parametrize("sign", [1, -1, 2])
+def test_the_gyro_rate_is_the_documented_formula_to_the_bit(sign):
+    # For sign +-1 the firmware divides by sign * lsb (one float fewer on the board); other
+    # signs take the formula as written. Every int16 count, a bias that hits it exactly too.
+    fw, *_ = make(gyro_sign=sign)
+    for bias in (fw._gyro_bias, 40.0, -12.25):
+        fw._gyro_bias = bias
+        for g in range(-32768, 32768):
+            assert bits(fw._gyro_rate(g)) == bits(sign * (g - bias) / fw.gyro_lsb)
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_samples_decode_ints_and_reuse_rates_as_the_literal_formulas(sign):
+    # The int16 axes read from the raw bytes, and the rate looked up for a count seen before,
+    # give the filter exactly the inputs of unpack(">7h") and the formula, sample by sample.
+    fw, bus, clock, port = make(gyro_sign=sign, calib_samples=4)
+    port.feed(cmd(bp.CMD_START))
+    seen = []
+    update = fw._update
+
+    def spy(acc, rate, dt):
+        seen.append((acc, rate, dt))
+        return update(acc, rate, dt)
+
+    fw._update = spy
+    drive(fw, clock, 600)
+    bias = fw.bias[0]
+    reads = bus.served[4 + 1 :]  # after the calibration; the first sample only resets
+    expected = []
+    for k in reads:
+        _, ay, az, _, gx, _, _ = fakes.raw_values(k)
+        expected.append((math.degrees(math.atan2(ay, az)), sign * (gx - bias) / fw.gyro_lsb))
+    assert len(seen) == len(reads) == 599
+    assert [(bits(a), bits(r)) for a, r, _ in seen] == [(bits(a), bits(r)) for a, r in expected]
+    assert len({fakes.raw_values(k)[4] for k in reads}) < 200  # most rates were looked up
+    assert {dt for _, _, dt in seen} == {0.01}  # 100 Hz, no jitter: one dt, one float
+
+
+@pytest.mark.parametrize("n", [0, 1, 2**30 - 1, 2**30, 2**31, 2**32 - 1, 2**32, 2**40 + 5, -1])
+def test_status_counters_wrap_at_32_bits_as_before(n):
+    assert main._u32(n) == n & 0xFFFFFFFF

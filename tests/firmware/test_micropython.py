@@ -161,3 +161,105 @@ def test_micropython_finds_ctrl_c_twice_in_bytes_and_bytearrays_as_cpython_does(
     result = run_micropython([REPO / "firmware" / "binary_protocol.py"], driver)
     expected = [f"{bp.after_ctrl_c_twice(d, p)} {bp.after_ctrl_c_twice(d, p)}" for d, p in cases]
     assert result.stdout.splitlines() == expected
+
+
+HEAP_DRIVER = """
+import gc, main, fakes, scenario
+for rate, jitter, warmup in ((100, 0, 1500), (1000, 0, 10000), (1000, 5, 2000)):
+    heap = scenario.heap_per_sample(main, fakes, gc, 1000, warmup, rate, jitter)
+    print("HEAP", rate, jitter, heap)
+"""
+
+
+@cache
+def heap_per_sample():
+    """{(rate Hz, jitter us): heap bytes per SAMPLE} under real MicroPython (wasm build)."""
+    result = run_micropython(FILES, HEAP_DRIVER, timeout=300)
+    heap = {}
+    for line in result.stdout.splitlines():
+        _, rate, jitter, value = line.split()
+        heap[int(rate), int(jitter)] = float(value)
+    return heap
+
+
+def test_micropython_step_allocates_at_most_200_bytes_per_sample_at_a_fixed_rate():
+    # The wasm build is 32-bit like the RP2040, with the same 16-byte heap blocks: a float is
+    # one block in both. The firmware before issue 13 allocated 723-726 B per sample here (a
+    # float per operation of the filter, a 7-tuple per read, views and long ints per frame).
+    # At a fixed rate (dt repeats: the simulator, and a board sampling on the tick) the
+    # filter's covariance settles and update() reuses it; what is left is the measurement
+    # update's 8 floats, the accelerometer angle's 2 and the CRC's long int.
+    heap = heap_per_sample()
+    assert heap[100, 0] <= 200
+    assert heap[1000, 0] <= 200
+
+
+def test_micropython_step_allocates_less_than_before_when_dt_varies():
+    # 0-5 us of wake-up lateness, as run() has on the board, makes dt differ from sample to
+    # sample, so the covariance never repeats: its 21 float operations allocate every sample
+    # (535 B measured, 722 B before: the rest of the savings hold). Below this needs the
+    # covariance in compiled code: bytecode boxes every float result on the heap.
+    assert heap_per_sample()[1000, 5] <= 560
+
+
+PORT_DRIVER = """
+import gc, io, select, main
+
+class Stream(io.IOBase):
+    # A stream select.poll() can watch (ioctl MP_STREAM_POLL), like the board's USB stdio.
+    def __init__(self, data=b""):
+        self.data = data
+        self.pos = 0
+        self.writable = True
+        self.written = 0
+
+    def ioctl(self, req, arg):
+        if req != 3:
+            return 0
+        ready = 0
+        if self.pos < len(self.data):
+            ready |= arg & select.POLLIN
+        if self.writable:
+            ready |= arg & select.POLLOUT
+        return ready
+
+    def read(self, n):
+        chunk = self.data[self.pos : self.pos + n]
+        self.pos += len(chunk)
+        return chunk
+
+    def write(self, buf):
+        self.written += len(buf)
+        return len(buf)
+
+def per_call(f, n=100):
+    gc.collect()
+    gc.disable()
+    before = gc.mem_alloc()
+    for _ in range(n):
+        f()
+    used = gc.mem_alloc() - before
+    gc.enable()
+    return used / n
+
+stdin = Stream(b"ab\\x03\\x03\\x01rest")
+stdout = Stream()
+port = main.BoardPort(stdin, stdout)
+frame = bytearray(32)
+print("WRITE", port.write(frame), per_call(lambda: port.write(frame)), stdout.written)
+stdout.writable = False
+print("BLOCKED", port.write(frame), per_call(lambda: port.write(frame)))
+print("READ", port.read(), port.read(), port.read())
+print("IDLE", per_call(port.read))
+"""
+
+
+def test_micropython_board_port_polls_without_allocating():
+    result = run_micropython([REPO / "firmware"], PORT_DRIVER)
+    lines = dict(line.split(" ", 1) for line in result.stdout.splitlines())
+    # Written while the host reads, 0 bytes of heap per write; None (dropped) when it would block.
+    assert lines["WRITE"] == f"32 0.0 {32 * 101}"
+    assert lines["BLOCKED"] == "None 0.0"
+    # Input stops right after Ctrl-C twice, leaving the rest for the REPL; then nothing.
+    assert lines["READ"] == "b'ab\\x03\\x03' b'\\x01rest' None"
+    assert lines["IDLE"] == "0.0"  # an idle read, every loop iteration: no heap either
