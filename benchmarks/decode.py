@@ -1,10 +1,13 @@
 """Decode throughput: incremental decoder and bulk path, each against the bare loop.
 
-The bare loop is the least any Python decoder must do per SAMPLE frame: one
+The baseline, the bare loop, is the least any Python decoder must do per SAMPLE frame: one
 ``struct.unpack_from`` of the header and one ``binascii.crc32``, over the same clean bytes, in
-the same process. Prints frames/s and ratios (targets: incremental >= 0.5x, bulk >= 10x), the
-encode cost of bp.Encoder.sample, and a check that corruption costs no valid frame beyond the
-corrupted ones.
+the same process. Each path is timed against it with benchmarks/harness.py (the two interleaved,
+REPEATS runs each; min and median of both and the ratio of each). Prints time per frame, frames/s
+and speed relative to the bare loop (targets: incremental >= 0.5x, bulk >= 10x), the encode cost
+of bp.Encoder.sample against the bare encode (one ``pack_into`` of the fields, one ``crc32``, one
+``pack_into`` of the CRC), and a check that corruption costs no valid frame beyond the corrupted
+ones.
 
     .venv/bin/python benchmarks/decode.py
 """
@@ -14,13 +17,14 @@ from __future__ import annotations
 import random
 import struct
 import sys
-import time
 from binascii import crc32
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
+
+from harness import Comparison, compare, print_comparison  # noqa: E402
 
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
 from tiltlog.wire import columns as bulk  # noqa: E402
@@ -32,26 +36,16 @@ CHUNKS = (4096, 16384, 65536)  # bytes per feed(): serial reads of growing backl
 REPEATS = 5
 
 
-def best_rate(fn, n_frames: int) -> float:
-    """Frames per second of the fastest of REPEATS runs (the least disturbed one)."""
-    best = min(_timed(fn) for _ in range(REPEATS))
-    return n_frames / best
-
-
-def ratio_to_bare(fn, buf: bytes, n_frames: int) -> tuple[float, float]:
-    """(frames/s of fn, that / frames/s of the bare loop), runs interleaved with the bare
-    loop's so that a busy machine slows both alike; best of REPEATS each."""
-    fn_best = bare_best = float("inf")
-    for _ in range(REPEATS):
-        bare_best = min(bare_best, _timed(lambda: bare_loop(buf)))
-        fn_best = min(fn_best, _timed(fn))
-    return n_frames / fn_best, bare_best / fn_best
-
-
-def _timed(fn) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+def print_speed(result: Comparison, n_frames: int, target: str = "") -> None:
+    """The harness's lines, then the subject's frames/s and its speed relative to the baseline
+    (baseline time / subject time, the inverse of the harness's ratio) at the min and median."""
+    print_comparison(result, unit_count=n_frames, unit="frame")
+    subject = result.subject
+    print(
+        f"  = {n_frames / subject.best / 1e6:.3f} M frames/s (min), "
+        f"{n_frames / subject.median / 1e6:.3f} (median): {1 / result.ratio_best:.3g}x the "
+        f"baseline's speed (min), {1 / result.ratio_median:.3g}x (median){target}"
+    )
 
 
 def clean_stream(n: int, rng: random.Random) -> tuple[bytes, list[bytes]]:
@@ -85,6 +79,17 @@ def bare_loop(buf: bytes) -> None:
         crc32(mv[o + 2 : o + end])
 
 
+def bare_encode(n: int, raw14: bytes, angle: float) -> None:
+    """The least a Python encoder must do per SAMPLE frame, into one preallocated buffer."""
+    buf = bytearray(bp.SAMPLE_FRAME_SIZE)
+    view = memoryview(buf)
+    fields, crc = struct.Struct("<HI14sf").pack_into, struct.Struct("<I").pack_into
+    end = bp.SAMPLE_FRAME_SIZE - bp.CRC_SIZE
+    for k in range(n):
+        fields(buf, 4, k & 0xFFFF, k, raw14, angle)
+        crc(buf, end, crc32(view[2:end]))
+
+
 def incremental(buf: bytes, chunk: int) -> list:
     dec = StreamDecoder()
     out = [dec.feed(buf[o : o + chunk]).frames for o in range(0, len(buf), chunk)]
@@ -97,35 +102,43 @@ def main() -> None:
     clean, frames = clean_stream(N_FRAMES, rng)
     damaged, hit = corrupt(frames, rng)
 
-    bare = best_rate(lambda: bare_loop(clean), N_FRAMES)
-    print(f"bare loop (unpack_from + crc32 per frame): {bare / 1e6:6.3f} M frames/s")
+    print(
+        f"{N_FRAMES} SAMPLE frames; each path against the bare loop (unpack_from + crc32 per "
+        f"frame, clean stream), {REPEATS} runs of each, interleaved"
+    )
+    bare = ("bare loop", lambda: bare_loop(clean))
     for chunk in CHUNKS:
-        rate, ratio = ratio_to_bare(lambda c=chunk: incremental(clean, c), clean, N_FRAMES)
-        print(f"incremental, clean, {chunk:5d}-byte feeds: {rate / 1e6:6.3f} M frames/s"
-              f"  = {ratio:5.2f}x bare (target >= 0.5x)")  # fmt: skip
+        name = f"incremental, clean, {chunk}-byte feeds"
+        result = compare(*bare, name, lambda c=chunk: incremental(clean, c), repeats=REPEATS)
+        print_speed(result, N_FRAMES, " (target >= 0.5x)")
     for chunk in CHUNKS:
-        rate, ratio = ratio_to_bare(lambda c=chunk: incremental(damaged, c), clean, N_FRAMES)
-        print(f"incremental, {CORRUPT_FRACTION:.0%} corrupted, {chunk:5d}-byte feeds: "
-              f"{rate / 1e6:6.3f} M frames/s  = {ratio:5.2f}x bare")  # fmt: skip
+        name = f"incremental, {CORRUPT_FRACTION:.0%} corrupted, {chunk}-byte feeds"
+        result = compare(*bare, name, lambda c=chunk: incremental(damaged, c), repeats=REPEATS)
+        print_speed(result, N_FRAMES)
 
     def decode_columns(buf):
         rec = bulk.records(buf)
         return bulk.Samples.from_records(rec, np.zeros(len(rec)), np.zeros(len(rec)))
 
-    for label, fn, note in (
-        ("bulk decode to Samples (validated)    ", decode_columns, " (target >= 10x)"),
-        ("bulk check_structure (sync/len/type)  ", bulk.check_structure, ""),
+    for name, fn, target in (
+        ("bulk decode to Samples (validated)", decode_columns, " (target >= 10x)"),
+        ("bulk check_structure (sync/len/type)", bulk.check_structure, ""),
         ("bulk validate (structure + crc32 each)", bulk.validate, ""),
     ):
-        rate, ratio = ratio_to_bare(lambda f=fn: f(clean), clean, N_FRAMES)
-        print(f"{label}: {rate / 1e6:8.3f} M frames/s  = {ratio:6.1f}x bare{note}")
+        result = compare(*bare, name, lambda f=fn: f(clean), repeats=REPEATS)
+        print_speed(result, N_FRAMES, target)
 
     enc = bp.Encoder()
     raw = bytes(14)
     n_enc = 100_000
-    best = min(_timed(lambda: [enc.sample(k, raw, 0.25) for k in range(n_enc)])
-               for _ in range(REPEATS))  # fmt: skip
-    print(f"encode bp.Encoder.sample on CPython: {best / n_enc * 1e6:.3f} us/frame")
+    result = compare(
+        "bare encode (pack_into + crc32)",
+        lambda: bare_encode(n_enc, raw, 0.25),
+        "bp.Encoder.sample on CPython",
+        lambda: [enc.sample(k, raw, 0.25) for k in range(n_enc)],
+        repeats=REPEATS,
+    )
+    print_comparison(result, unit_count=n_enc, unit="frame")
 
     got = b"".join(incremental(damaged, CHUNKS[0]))
     want = b"".join(f for k, f in enumerate(frames) if k not in hit)

@@ -4,8 +4,10 @@ Both carry the same bytes per frame (LEN, TYPE, SEQ, payload, CRC-32): the sync-
 are those of bp.Encoder, decoded by tiltlog.wire.decoder.StreamDecoder; the COBS frames are the same
 bytes minus the sync, COBS-encoded and ended by 00, decoded by the minimal COBS decoder below
 (written here for the comparison only). The same frames get the same one-bit flips at the same
-byte (1 % of frames). Prints frames/s clean and corrupted and valid frames lost to resync,
-and the markdown table docs/protocol.md carries.
+byte (1 % of frames). COBS is the baseline: on the clean stream and on the corrupted one, the
+two decoders are timed with benchmarks/harness.py (interleaved, REPEATS runs each; min and
+median of both and the ratio of each). Prints frames/s clean and corrupted and valid frames lost
+to resync, and the markdown table docs/protocol.md carries (frames/s at the minimum, as before).
 
     .venv/bin/python benchmarks/framing.py
 """
@@ -14,11 +16,12 @@ from __future__ import annotations
 
 import random
 import sys
-import time
 from binascii import crc32
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
+
+from harness import compare, print_comparison  # noqa: E402
 
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
 from tiltlog.wire.columns import CRC_RESIDUE  # noqa: E402
@@ -27,7 +30,7 @@ from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 N_FRAMES = 100_000
 CORRUPT_FRACTION = 0.01
 CHUNK = 4096
-REPEATS = 3
+REPEATS = 5
 
 
 # ---------------------------------------------------------------- minimal COBS + CRC
@@ -136,15 +139,6 @@ def run_cobs(data: bytes) -> list[bytes]:
     return got
 
 
-def measure(fn, data: bytes) -> tuple[float, list[bytes]]:
-    best, got = float("inf"), []
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        got = fn(data)
-        best = min(best, time.perf_counter() - start)
-    return best, got
-
-
 def lost_valid(got: list[bytes], bodies: list[bytes], plan: dict) -> int:
     received = set(got)
     return sum(1 for k, body in enumerate(bodies) if k not in plan and body not in received)
@@ -156,30 +150,47 @@ def main() -> None:
     bodies = [f[2:] for f in frames]  # LEN..CRC: what both framings carry
     plan = flip_plan(N_FRAMES, rng)
     cobs_frames = [cobs_encode(b) + b"\x00" for b in bodies]
-    rows = []
-    for name, fn, encoded in (
-        ("sync marker + len + CRC (this protocol)", run_sync, frames),
-        ("COBS + CRC", run_cobs, cobs_frames),
-    ):
-        clean, damaged = build(encoded, {}), build(encoded, plan)
-        t_clean, got_clean = measure(fn, clean)
-        t_bad, got_bad = measure(fn, damaged)
-        assert got_clean == bodies, f"{name}: the clean stream did not decode exactly"
-        lost = lost_valid(got_bad, bodies, plan)
-        accepted_bad = len(got_bad) - (N_FRAMES - len(plan) - lost)
-        rows.append((name, N_FRAMES / t_clean, N_FRAMES / t_bad, lost, accepted_bad,
-                     len(clean) / N_FRAMES))  # fmt: skip
-    print(f"{N_FRAMES} SAMPLE frames, {len(plan)} ({CORRUPT_FRACTION:.0%}) with one bit flipped, "
-          f"{CHUNK}-byte feeds, best of {REPEATS}")  # fmt: skip
-    for name, clean_rate, bad_rate, lost, bad, size in rows:
-        print(f"  {name}: {clean_rate / 1e3:7.0f} k frames/s clean, {bad_rate / 1e3:7.0f} k "
-              f"corrupted, valid frames lost {lost}, corrupt accepted {bad}, "
-              f"{size:.2f} bytes/frame")  # fmt: skip
+    sync_name, cobs_name = "sync marker + len + CRC (this protocol)", "COBS + CRC"
+    print(
+        f"{N_FRAMES} SAMPLE frames, {len(plan)} ({CORRUPT_FRACTION:.0%}) with one bit flipped, "
+        f"{CHUNK}-byte feeds; {REPEATS} runs of each, interleaved"
+    )
+    rates: dict[tuple[str, str], float] = {}  # (framing, stream) -> frames/s at the minimum
+    sizes: dict[str, float] = {}  # framing -> bytes per frame
+    checks: dict[str, tuple[int, int]] = {}  # framing -> (valid frames lost, corrupt accepted)
+    for stream, stream_plan in (("clean", {}), ("corrupted", plan)):
+        sync_data, cobs_data = build(frames, stream_plan), build(cobs_frames, stream_plan)
+        for name, fn, data in ((sync_name, run_sync, sync_data), (cobs_name, run_cobs, cobs_data)):
+            got = fn(data)  # the correctness check, on a run of its own
+            if not stream_plan:
+                assert got == bodies, f"{name}: the clean stream did not decode exactly"
+                sizes[name] = len(data) / N_FRAMES
+            else:
+                lost = lost_valid(got, bodies, plan)
+                checks[name] = (lost, len(got) - (N_FRAMES - len(plan) - lost))
+        result = compare(
+            f"{cobs_name}, {stream}",
+            lambda d=cobs_data: run_cobs(d),
+            f"{sync_name}, {stream}",
+            lambda d=sync_data: run_sync(d),
+            repeats=REPEATS,
+        )
+        print_comparison(result, unit_count=N_FRAMES, unit="frame")
+        rates[sync_name, stream] = N_FRAMES / result.subject.best
+        rates[cobs_name, stream] = N_FRAMES / result.baseline.best
+    for name in (sync_name, cobs_name):
+        lost, bad = checks[name]
+        print(
+            f"  {name}: {rates[name, 'clean'] / 1e3:7.0f} k frames/s clean, "
+            f"{rates[name, 'corrupted'] / 1e3:7.0f} k corrupted (at the minimum), valid frames "
+            f"lost {lost}, corrupt accepted {bad}, {sizes[name]:.2f} bytes/frame"
+        )
     print()
     print("| framing | frames/s, clean | frames/s, 1 % corrupted | valid frames lost to resync |")
     print("|---|---|---|---|")
-    for name, clean_rate, bad_rate, lost, _bad, _size in rows:
-        print(f"| {name} | {clean_rate / 1e3:.0f} k | {bad_rate / 1e3:.0f} k | {lost} |")
+    for name in (sync_name, cobs_name):
+        clean_rate, bad_rate = rates[name, "clean"], rates[name, "corrupted"]
+        print(f"| {name} | {clean_rate / 1e3:.0f} k | {bad_rate / 1e3:.0f} k | {checks[name][0]} |")
 
 
 if __name__ == "__main__":

@@ -1,10 +1,11 @@
 """Recorder host cost per sample with a live Foxglove view (tiltlog.recording.live_view) and a
-real client connected and reading (tests/js/ws_client.mjs), BESIDE the same recording without a
-view, in the same run: StreamDecoder.feed + RecordingWriter.handle (+ a flush, i.e. closed zstd
-chunk + fsync, every second of data) over a 1 kHz board's byte stream, the two interleaved
-(baseline, subject, baseline, subject …) with the same repeats; min and median of each and
-their ratios are printed. The stream is built once, before any timing, with benchmarks/record.py's
-seconds_of_stream; only decode + convert + write (+ the view's thinning and logging) are timed.
+real client connected and reading (tests/js/ws_client.mjs), BESIDE the baseline, the same
+recording without a view, in the same run: StreamDecoder.feed + RecordingWriter.handle (+ a
+flush, i.e. closed zstd chunk + fsync, every second of data) over a 1 kHz board's byte stream,
+the two interleaved with benchmarks/harness.py (the same repeats, after one warm-up run of
+each); min and median of each and their ratios are printed. The stream is built once, before
+any timing, with benchmarks/record.py's seconds_of_stream; a run is one whole recording of it
+(opening the file, decode + convert + write + the view's thinning and logging, closing it).
 
     .venv/bin/python benchmarks/live_view.py                 # 20 s of 1 kHz data, 5 repeats
     .venv/bin/python benchmarks/live_view.py --seconds 60 --repeats 7
@@ -13,7 +14,6 @@ seconds_of_stream; only decode + convert + write (+ the view's thinning and logg
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
+
+from harness import compare, print_comparison  # noqa: E402
 
 from benchmarks.record import RATE, READ, seconds_of_stream  # noqa: E402
 from tests.helpers.realclients import JS_DIR, _node  # noqa: E402
@@ -31,25 +33,20 @@ from tiltlog.recording.writer import RecordingWriter  # noqa: E402
 from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 
 
-def record(seconds: list[bytes], path: Path, listener) -> tuple[float, int]:
-    """Busy seconds and samples of one recording of the stream."""
+def record(seconds: list[bytes], path: Path, listener) -> int:
+    """Records the stream into path (listener: the view's send, or None); the samples written."""
     decoder = StreamDecoder()
-    busy = 0.0
     with RecordingWriter(path, Session(experiment="long")) as writer:
         writer.listener = listener
         host = time.time_ns()
         for data in seconds:
-            t0 = time.perf_counter()
             for i in range(0, len(data), READ):
                 writer.handle(decoder.feed(data[i : i + READ]), host)
             writer.flush()
-            busy += time.perf_counter() - t0
             host += 1_000_000_000
-        t0 = time.perf_counter()
         writer.handle(decoder.finish(), host)
         writer.close(decoder.stats)
-        busy += time.perf_counter() - t0
-        return busy, writer.samples_written
+        return writer.samples_written
 
 
 def main() -> None:
@@ -80,11 +77,18 @@ def main() -> None:
                 view.send(topic, log_times, bodies)
                 in_send[0] += time.perf_counter() - t0
 
-            without, with_view = [], []
-            for _ in range(args.repeats):
-                for runs, listener in ((without, None), (with_view, send)):
-                    busy, samples = record(stream, Path(tmp) / "r.mcap", listener)
-                    runs.append(busy / samples * 1e6)
+            out = Path(tmp) / "r.mcap"
+            samples = record(stream, out, None)  # warm-up runs: imports, caches, the client
+            assert record(stream, out, send) == samples, "the view changed what was recorded"
+            in_send[0] = 0.0
+            result = compare(
+                "without a view",
+                lambda: record(stream, out, None),
+                "view + 1 client",
+                lambda: record(stream, out, send),
+                repeats=args.repeats,
+                warmup=False,
+            )
             time.sleep(0.5)  # what is still queued reaches the client
             received = seen.read_bytes().count(b'"kind":"message"')
         finally:
@@ -95,20 +99,17 @@ def main() -> None:
         f"{samples} samples a run ({args.seconds} s at {RATE} Hz), {args.repeats} runs of each, "
         "interleaved"
     )
-    for name, runs in (("without a view", without), ("view + 1 client", with_view)):
+    print_comparison(result, unit_count=samples, unit="sample", scale=1e6, scale_name="us")
+    for timing in (result.baseline, result.subject):
         print(
-            f"{name:16s} min {min(runs):6.2f} us/sample  median {statistics.median(runs):6.2f}"
-            f" us/sample  -> {1e6 / min(runs):8.0f} Hz"
+            f"  {timing.name}: {samples / timing.best:8.0f} Hz (min), "
+            f"{samples / timing.median:8.0f} Hz (median)"
         )
-    print(
-        f"ratio view/without: min {min(with_view) / min(without):.3f}x  median "
-        f"{statistics.median(with_view) / statistics.median(without):.3f}x"
-    )
     print(f"of which in the view's send: {in_send[0] / args.repeats / samples * 1e6:.2f} us/sample")
     # At many times real time the client's bounded queue overflows and the SDK drops the oldest
     # (as it would for a slow client); in real time at 1 kHz a reading client gets them all.
     print(
-        f"the client received {received} messages ({received / args.repeats:.0f} a run of "
+        f"the client received {received} messages ({received / (args.repeats + 1):.0f} a run of "
         f"{args.seconds} s of data, recorded in well under that: the rest dropped from its queue)"
     )
 
