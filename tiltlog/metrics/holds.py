@@ -1,4 +1,8 @@
-"""Holds at fixed angles (study Exp 3): given segments, or found where the sensor is still."""
+"""Holds at fixed angles (study Exp 3): given segments, or found where the sensor is still.
+
+A hold's figures are a kernels summary over its samples (the Tukey inliers' mean and std), so
+the holds of many estimates come from one compiled pass over all of them.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ import numpy as np
 
 from tiltlog.errors import DataError
 from tiltlog.estimation.angles import unwrap_deg, wrap_deg
-from tiltlog.metrics.noise import tukey_inliers
+from tiltlog.metrics import kernels
 
 
 @dataclass(frozen=True)
@@ -46,24 +50,50 @@ def hold_accuracy(
 ) -> tuple[HoldAccuracy, ...]:
     """Mean of each hold against its reference. Tukey outliers are left out by default, as the
     study did (its "initial calibration" of the Kalman filter was discarded that way)."""
+    values = np.asarray(angle, dtype=float).reshape(1, -1)
+    return hold_accuracy_rows(t, values, holds, exclude_outliers=exclude_outliers)[0]
+
+
+def hold_accuracy_rows(
+    t: np.ndarray,
+    values: np.ndarray,
+    holds: Sequence[Hold],
+    *,
+    exclude_outliers: bool = True,
+) -> list[tuple[HoldAccuracy, ...]]:
+    """hold_accuracy of each row of ``values`` (k, n), all rows and holds at once."""
     times = np.asarray(t, dtype=float)
-    values = unwrap_deg(np.asarray(angle, dtype=float))
-    results = []
+    rows = np.asarray(values, dtype=float)
+    sets = []
     for hold in holds:
-        inside = values[(times >= hold.start_s) & (times <= hold.end_s)]
-        if inside.size < 2:
+        kept = kernels.ranges_of_mask((times >= hold.start_s) & (times <= hold.end_s))
+        if kernels.ranges_count(kept) < 2:
             raise DataError(
                 f"The hold from {hold.start_s:g} s to {hold.end_s:g} s holds fewer than 2 samples."
             )
-        if exclude_outliers:
-            inside = inside[tukey_inliers(inside)]
-        mean = float(wrap_deg(np.mean(inside)))
-        error = None if hold.reference_deg is None else float(wrap_deg(mean - hold.reference_deg))
-        spread = float(np.std(inside, ddof=1))
-        results.append(
-            HoldAccuracy(hold=hold, mean_deg=mean, error_deg=error, std_deg=spread, n=inside.size)
-        )
-    return tuple(results)
+        sets.append(kept)
+    if not sets:
+        return [() for _ in rows]
+    row_sets = np.tile(np.arange(len(sets), dtype=np.int64), (rows.shape[0], 1))
+    table = kernels.summaries(rows, sets, row_sets)
+    if exclude_outliers:
+        mean_at, std_at, count_at = kernels.INLIER_MEAN, kernels.INLIER_STD, kernels.N_INLIERS
+    else:
+        mean_at, std_at, count_at = kernels.MEAN, kernels.STD, kernels.COUNT
+    results = []
+    for summaries in table:
+        row = []
+        for hold, summary in zip(holds, summaries):
+            mean = float(wrap_deg(summary[mean_at]))
+            error = (
+                None if hold.reference_deg is None else float(wrap_deg(mean - hold.reference_deg))
+            )
+            spread, count = float(summary[std_at]), int(summary[count_at])
+            row.append(
+                HoldAccuracy(hold=hold, mean_deg=mean, error_deg=error, std_deg=spread, n=count)
+            )
+        results.append(tuple(row))
+    return results
 
 
 def detect_holds(

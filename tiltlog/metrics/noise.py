@@ -10,6 +10,14 @@ is not eyeballed but derived from the filter itself (:func:`kalman_convergence`)
    ``A = (I − K H) F``; the transient is gone once that mode has shrunk to 1 %.
 
 The converged index is the sum of the two. For the defaults at 100 Hz that is about 2 s + 3 s.
+
+With a constant dt (settled_mask's median step) the gain needs no filter run over the whole
+recording: the covariance recursion reaches a fixed point, bit for bit, after a few thousand
+steps, and from there on every gain is the same. A sweep asks this of hundreds of
+configurations over millions of samples.
+
+The figures themselves come from :mod:`tiltlog.metrics.kernels`, for one series or for the
+rows of a block at once (:func:`noise_stats_rows`), with the same numbers either way.
 """
 
 from __future__ import annotations
@@ -23,8 +31,8 @@ from functools import lru_cache
 import numpy as np
 
 from tiltlog.errors import DataError
-from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.kalman import KalmanConfig, kalman_filter
+from tiltlog.metrics import kernels
 
 
 @dataclass(frozen=True)
@@ -46,38 +54,126 @@ class Convergence:
     steady_gain: float  # K0 of the steady filter (Riccati recursion at the median dt)
 
 
-def tukey_inliers(values: np.ndarray, *, k: float = 1.5) -> np.ndarray:
+@dataclass(frozen=True)
+class Window:
+    """Which samples a noise figure counts: all n except the half-open ranges in `skipped`."""
+
+    n: int
+    skipped: tuple[tuple[int, int], ...] = ()
+
+    def mask(self) -> np.ndarray:
+        mask = np.ones(self.n, dtype=bool)
+        for lo, hi in self.skipped:
+            mask[lo:hi] = False
+        return mask
+
+    def kept(self) -> np.ndarray:
+        """The counted samples as sorted, disjoint half-open (lo, hi) ranges, (m, 2) int64."""
+        edges, at = [], 0
+        for lo, hi in sorted((max(0, lo), min(self.n, hi)) for lo, hi in self.skipped):
+            if hi <= lo:
+                continue
+            if lo > at:
+                edges.append((at, lo))
+            at = max(at, hi)
+        if at < self.n:
+            edges.append((at, self.n))
+        return np.array(edges, dtype=np.int64).reshape(-1, 2)
+
+    @property
+    def first(self) -> int:
+        """The first counted index (n if none)."""
+        kept = self.kept()
+        return int(kept[0, 0]) if len(kept) else self.n
+
+    @property
+    def count(self) -> int:
+        return kernels.ranges_count(self.kept())
+
+    @classmethod
+    def everything(cls, n: int) -> Window:
+        return cls(n)
+
+    @classmethod
+    def from_mask(cls, mask: np.ndarray) -> Window:
+        """The window a boolean mask marks (its False runs are the skipped ranges)."""
+        flags = np.asarray(mask, dtype=bool)
+        skipped = kernels.ranges_of_mask(~flags)
+        return cls(flags.size, tuple((int(lo), int(hi)) for lo, hi in skipped))
+
+
+def tukey_inliers(values: np.ndarray, *, k: float = kernels.TUKEY_K) -> np.ndarray:
     """Mask of values inside [Q1 − k·IQR, Q3 + k·IQR] (quartiles as R's default, type 7)."""
     q1, q3 = np.percentile(values, [25.0, 75.0])
-    spread = q3 - q1
-    return (values >= q1 - k * spread) & (values <= q3 + k * spread)
+    low, high = kernels.tukey_fences(q1, q3, k)
+    return (values >= low) & (values <= high)
 
 
 def noise_stats(
-    angle: np.ndarray, *, start_index: int = 0, scored: np.ndarray | None = None
+    angle: np.ndarray,
+    *,
+    start_index: int = 0,
+    scored: np.ndarray | Window | None = None,
 ) -> NoiseStats:
     """Noise of ``angle[start_index:]``, or of the samples ``scored`` marks (a boolean mask, see
-    settled_mask), in degrees (unwrapped, so a hold at ±180° is one level)."""
-    values = unwrap_deg(np.asarray(angle, dtype=float))
-    if scored is not None:
-        start_index = int(np.argmax(scored)) if scored.any() else len(values)
-        values = values[scored]
-    else:
-        values = values[start_index:]
-    if values.size < 4:
-        raise DataError(
-            f"Noise needs at least 4 samples after the start index, but only {values.size} remain."
+    settled_mask, or a Window), in degrees (unwrapped, so a hold at ±180° is one level)."""
+    values = np.asarray(angle, dtype=float)
+    if scored is None:
+        scored = Window(values.size, ((0, int(start_index)),) if start_index else ())
+    return noise_stats_rows(values.reshape(1, -1), [scored])[0]
+
+
+def noise_stats_rows(
+    values: np.ndarray, windows: Sequence[Window | np.ndarray | None]
+) -> list[NoiseStats]:
+    """noise_stats of each row of ``values`` (k, n) over its own window (None: every sample),
+    all rows at once; rows that share a window object share its preparation."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 2 or len(windows) != values.shape[0]:
+        raise DataError("Noise of rows needs a 2-D array and one window per row.")
+    n = values.shape[1]
+    sets: list[np.ndarray] = []
+    firsts: list[int] = []
+    known: dict[int, int] = {}
+    row_sets = np.empty((values.shape[0], 1), dtype=np.int64)
+    for i, window in enumerate(windows):
+        key = id(window)
+        if key not in known:
+            if window is None:
+                window = Window.everything(n)
+            elif not isinstance(window, Window):
+                window = Window.from_mask(window)
+            if window.n != n:
+                raise DataError(
+                    f"The noise window covers {window.n} samples but the series has {n}."
+                )
+            kept = window.kept()
+            count = kernels.ranges_count(kept)
+            if count < 4:
+                raise DataError(
+                    f"Noise needs at least 4 samples after the start index, but only {count} "
+                    "remain."
+                )
+            known[key] = len(sets)
+            sets.append(kept)
+            firsts.append(int(kept[0, 0]))
+        row_sets[i, 0] = known[key]
+    table = kernels.summaries(values, sets, row_sets)[:, 0]
+    results = []
+    for i, row in enumerate(table):
+        count, used = int(row[kernels.COUNT]), int(row[kernels.N_INLIERS])
+        results.append(
+            NoiseStats(
+                std_iqr=float(row[kernels.INLIER_STD]),
+                std=float(row[kernels.STD]),
+                peak_to_peak=float(row[kernels.PTP]),
+                mean=float(row[kernels.MEAN]),
+                n_used=used,
+                n_outliers=count - used,
+                start_index=firsts[row_sets[i, 0]],
+            )
         )
-    inliers = values[tukey_inliers(values)]
-    return NoiseStats(
-        std_iqr=float(np.std(inliers, ddof=1)),
-        std=float(np.std(values, ddof=1)),
-        peak_to_peak=float(np.ptp(values)),
-        mean=float(np.mean(values)),
-        n_used=int(inliers.size),
-        n_outliers=int(values.size - inliers.size),
-        start_index=int(start_index),
-    )
+    return results
 
 
 def kalman_convergence(
@@ -93,29 +189,95 @@ def kalman_convergence(
     if steps.ndim == 0:
         if n_samples is None:
             raise DataError("A scalar dt needs n_samples to say how long the recording is.")
-        steps = np.full(n_samples, float(steps))
-    zeros = np.zeros(steps.size)
-    gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]
-    step = float(np.median(steps[1:])) if steps.size > 1 else 0.01
+        n, step = int(n_samples), float(steps)
+        constant = True
+    else:
+        n = steps.size
+        step = float(np.median(steps[1:])) if steps.size > 1 else 0.01
+        constant = bool(n > 1 and np.all(steps[1:] == steps[1]))
     # against the steady filter's gain (not the last sample's): the same start-up however long
     # the recording is
     steady = _steady_gain_fn()(
         step, config.q_angle * step, config.q_bias * step, float(config.r_measure)
     )[0]
-    unsettled = np.nonzero(np.abs(gain[1:] - steady) > tolerance * steady)[0]
-    gain_settled = int(unsettled[-1] + 2) if unsettled.size else 1
+    if constant and n > 1:
+        gain_settled = _constant_step_settled(float(steps.flat[-1]), config, n, tolerance, steady)
+    else:
+        zeros = np.zeros(n)
+        gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]
+        unsettled = np.nonzero(np.abs(gain[1:] - steady) > tolerance * steady)[0]
+        gain_settled = int(unsettled[-1] + 2) if unsettled.size else 1
     decay = _decay_samples(step, config, tolerance)
     return Convergence(
-        index=min(gain_settled + decay, steps.size),
+        index=min(gain_settled + decay, n),
         gain_settled_index=gain_settled,
         decay_samples=decay,
         steady_gain=steady,
     )
 
 
-def settled_mask(
+def _constant_step_settled(
+    step: float, config: KalmanConfig, n: int, tolerance: float, steady: float
+) -> int:
+    """gain_settled_index for n samples of one dt, as the filter's own gain history gives it:
+    the covariance recursion (tiltlog.kalman's arithmetic, zero data) runs only until its state
+    repeats exactly, since every later gain is then the last one."""
+    last_unsettled, fixed_gain = _gain_walk()(
+        step, float(config.q_angle), float(config.q_bias), float(config.r_measure), n,
+        tolerance * steady, steady,
+    )  # fmt: skip
+    if fixed_gain == fixed_gain and abs(fixed_gain - steady) > tolerance * steady:
+        last_unsettled = n - 1  # the gain never comes within the tolerance
+    return last_unsettled + 1 if last_unsettled > 0 else 1
+
+
+def _gain_walk_py(step, qa, qb, r, n, limit, steady):
+    """(last sample i ≥ 1 whose gain K0 differs from steady by more than limit, 0 if none;
+    the gain from the fixed point on, NaN if the state never repeated within n samples).
+    The same operations, in the same order, as tiltlog.kalman's loop on zero data."""
+    p00 = p01 = p10 = p11 = 0.0
+    last = 0
+    for i in range(1, n):
+        q00 = p00 + step * (step * p11 - p01 - p10 + qa)
+        q01 = p01 - step * p11
+        q10 = p10 - step * p11
+        q11 = p11 + qb * step
+        s = q00 + r
+        k0 = q00 / s
+        k1 = q10 / s
+        if abs(k0 - steady) > limit:
+            last = i
+        n00 = q00 - k0 * q00
+        n01 = q01 - k0 * q01
+        n10 = q10 - k1 * q00
+        n11 = q11 - k1 * q01
+        if n00 == p00 and n01 == p01 and n10 == p10 and n11 == p11:
+            return last, k0
+        p00, p01, p10, p11 = n00, n01, n10, n11
+    return last, math.nan
+
+
+_compiled_gain_walk = None
+
+
+def _gain_walk():
+    """numba-compiled once numba is loaded anyway (a sweep asks for hundreds of
+    configurations), plain Python otherwise (a few thousand steps)."""
+    global _compiled_gain_walk
+    if "numba" not in sys.modules:
+        return _gain_walk_py
+    if _compiled_gain_walk is None:
+        try:
+            import numba
+        except ImportError:
+            return _gain_walk_py
+        _compiled_gain_walk = numba.njit(cache=True, error_model="numpy")(_gain_walk_py)
+    return _compiled_gain_walk
+
+
+def settled_window(
     dt: np.ndarray, starts: Sequence[int], configs: Sequence[KalmanConfig | None]
-) -> np.ndarray:
+) -> Window:
     """Samples past the Kalman filter's start-up, for a filter that starts over at each of
     ``starts`` (the first sample of each board boot) with ``configs[k]`` from ``starts[k]``.
 
@@ -124,15 +286,44 @@ def settled_mask(
     gain) is not mistaken for a start-up. ``None`` is a filter without one (every sample).
     """
     n = len(dt)
-    mask = np.ones(n, dtype=bool)
     bounds = [*starts, n]
+    steps = _boot_steps(dt, tuple(int(s) for s in starts))
+    skipped = []
     for k, config in enumerate(configs):
         lo, hi = bounds[k], bounds[k + 1]
         if config is None or hi <= lo:
             continue
-        step = float(np.median(dt[lo + 1 : hi])) if hi - lo > 1 else 0.01
-        mask[lo : lo + _convergence_index(step, config, hi - lo)] = False
-    return mask
+        end = min(lo + _convergence_index(steps[k], config, hi - lo), n)
+        if end > lo:
+            skipped.append((int(lo), int(end)))
+    return Window(n, tuple(skipped))
+
+
+def settled_mask(
+    dt: np.ndarray, starts: Sequence[int], configs: Sequence[KalmanConfig | None]
+) -> np.ndarray:
+    """settled_window() as a boolean mask."""
+    return settled_window(dt, starts, configs).mask()
+
+
+_last_steps: tuple[object, tuple[int, ...], list[float]] | None = None
+
+
+def _boot_steps(dt: np.ndarray, starts: tuple[int, ...]) -> list[float]:
+    """The median dt of each boot's stretch (0.01 for a stretch of one sample). Kept for the
+    last dt array asked about: a sweep asks for every configuration's window of the same
+    recording, and a median of millions of samples costs tens of milliseconds."""
+    global _last_steps
+    if _last_steps is not None and _last_steps[0] is dt and _last_steps[1] == starts:
+        return _last_steps[2]
+    steps = np.asarray(dt, dtype=float)
+    bounds = [*starts, len(steps)]
+    medians = []
+    for k in range(len(starts)):
+        lo, hi = bounds[k], bounds[k + 1]
+        medians.append(float(np.median(steps[lo + 1 : hi])) if hi - lo > 1 else 0.01)
+    _last_steps = (dt, starts, medians)
+    return medians
 
 
 @lru_cache(maxsize=4096)
