@@ -7,17 +7,23 @@ configurations (a sweep is one vectorised pass) and, if asked, a complementary f
 metrics the session's experiment calls for. It also re-runs the board's filter in float32 from
 the recording's HELLO and says how closely that reproduces the board's angle.
 
+A sweep runs in blocks of configurations sized to a memory budget (tiltlog.estimation.blocks):
+each block is filtered in one pass, scored for all its configurations at once
+(tiltlog.metrics.registry.compute_estimate_metrics) and handed to an optional ``series``
+callback (the MCAP and CSV writers stream it to disk), then dropped, so memory follows the
+samples and the budget, not the number of configurations. The Kalman series are kept in the
+result only when they all fit in half the budget (``keep_series``).
+
 Pure computation over arrays: no printing, no files written (tiltlog.outputs does that). A long
 replay says how far it has got only through an optional callback, ``progress(stage, done,
-total)``: "filtering" counts the filter runs (a sweep's configurations, then each other
-filter), "noise windows" the estimates whose window is chosen, "scoring" each metric of each
-estimate; a few calls per estimate, none per sample.
+total)``: "filtering" counts the configurations filtered and scored (then each other filter),
+"scoring" the baselines' metrics; a few calls per block, none per sample.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, ItemsView, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +31,11 @@ import numpy as np
 from tiltlog.errors import ConfigError, DataError, ReplayError
 from tiltlog.estimation.angles import unwrap_deg, wrapped_difference
 from tiltlog.estimation.baselines import ComplementaryConfig, complementary_filter
+from tiltlog.estimation.blocks import DEFAULT_BUDGET_BYTES, MIN_BUDGET_BYTES, block_sizes
 from tiltlog.estimation.sweep import config_label
 from tiltlog.experiments import Experiment
 from tiltlog.kalman import (
     KalmanConfig,
-    KalmanResult,
     board_acc_angle,
     board_dt,
     board_gyro_rate,
@@ -37,9 +43,16 @@ from tiltlog.kalman import (
     kalman_filter,
 )
 from tiltlog.metrics.holds import Hold
-from tiltlog.metrics.noise import settled_mask
+from tiltlog.metrics.noise import Window, settled_window
 from tiltlog.metrics.references import recording_holds
-from tiltlog.metrics.registry import MetricInputs, compute_metrics, metric_names
+from tiltlog.metrics.registry import (
+    METRICS,
+    MetricInputs,
+    compute_estimate_metrics,
+    compute_metrics,
+    metric_names,
+)
+from tiltlog.metrics.rows import EstimateBlock
 from tiltlog.recording.reader import Recording
 from tiltlog.recording.session import Session
 from tiltlog.wire import units
@@ -49,6 +62,10 @@ FILTERS = ("kalman", "complementary", "ahrs")  # ahrs: roll from a full AHRS (im
 
 # progress(stage, done, total): see the module docstring (tiltlog.outputs.progress draws it)
 Progress = Callable[[str, float, "float | None"], None]
+# series(labels, angles, bias): one block of Kalman series, angles (k, n) in degrees as scored
+# (continuous when the replay unwraps), bias (k, n) °/s or None; the arrays are reused for the
+# next block, so a callback writes or copies what it needs before it returns.
+SeriesSink = Callable[[tuple[str, ...], np.ndarray, "np.ndarray | None"], None]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,6 +79,8 @@ class ReplayOptions:
     # noise counts from this device second for every estimate; None: each estimate from the
     # end of its own filter's start-up (the baselines from the board's), per boot
     score_from_s: float | None = None
+    # bytes the Kalman series of one block may take (tiltlog.estimation.blocks)
+    memory_budget_bytes: int = DEFAULT_BUDGET_BYTES
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.filters if f not in FILTERS]
@@ -72,6 +91,11 @@ class ReplayOptions:
         ComplementaryConfig(alpha=self.alpha)  # validates alpha
         if self.score_from_s is not None and not self.score_from_s >= 0:
             raise ConfigError(f"--from must be 0 s or later, not {self.score_from_s:g} s.")
+        if self.memory_budget_bytes < MIN_BUDGET_BYTES:
+            raise ConfigError(
+                f"The memory budget must be at least {MIN_BUDGET_BYTES >> 20} MB, not "
+                f"{self.memory_budget_bytes} bytes."
+            )
 
 
 @dataclass(frozen=True)
@@ -153,9 +177,13 @@ class TrialResult:
     settled_s: float  # the baselines' noise window starts here (the board filter's start-up)
     noise_from_s: dict  # estimate -> device second its noise window starts (then per boot)
     noise_window: str  # how the windows were chosen, for the report
-    estimates: dict = field(repr=False)  # name -> angle series (not in JSON)
+    # every estimate scored, in report order: the baselines, the Kalman labels, the other filters
+    names: tuple[str, ...]
+    # name -> angle series (not in JSON): the baselines always, the Kalman configurations when
+    # kept (ReplayOptions' budget; a sweep too large for it streams them to ``series`` instead)
+    estimates: dict = field(repr=False)
     bias: dict = field(repr=False)  # Kalman label -> final bias estimate, °/s
-    bias_series: dict = field(repr=False)  # Kalman label -> bias estimate at each sample, °/s
+    bias_series: dict = field(repr=False)  # Kalman label -> bias at each sample, °/s, when kept
     t: np.ndarray = field(repr=False)
 
 
@@ -200,17 +228,46 @@ def replay_recording(
     options: ReplayOptions = ReplayOptions(),
     *,
     progress: Progress | None = None,
+    series: SeriesSink | None = None,
+    with_bias: bool = False,
+    keep_series: bool | None = None,
 ) -> TrialResult:
-    """Runs every estimate and the metrics; see the module docstring."""
+    """Runs every estimate and the metrics; see the module docstring.
+
+    ``series`` hears each block of Kalman series (SeriesSink), with the bias estimates when
+    ``with_bias``. ``keep_series``: keep the Kalman series (and their bias) in the result;
+    None keeps them when they all fit in half the memory budget."""
     unwrap = unwraps(inputs, options)
-    estimates, labels, bias, bias_series = _estimates(inputs, options, unwrap, progress)
-    configs = options.configs if "kalman" in options.filters else ()
-    choosing = _Stage(progress, "noise windows", len(estimates))
+    configs, labels = kalman_configs(options), kalman_labels(options)
+    n = len(inputs.t)
+    if keep_series is None:  # the angles and their bias, 8 bytes a sample each
+        keep_series = n * len(configs) * 16 <= options.memory_budget_bytes // 2
+    others = [name for name in ("ahrs", "complementary") if name in options.filters]
+    filtering = _Stage(progress, "filtering", len(configs) + len(others))
+    baselines = _baselines(inputs, options, unwrap, filtering)
     windows, window_text, warnings = noise_windows(inputs, dict(zip(labels, configs)),
-                                                   estimates, options.score_from_s,
-                                                   scored=choosing.advance)  # fmt: skip
-    metrics = _metrics(inputs, options, estimates, bias.get(labels[0]) if labels else None,
-                       windows, unwrap, progress)  # fmt: skip
+                                                   [*baselines, *labels],
+                                                   options.score_from_s)  # fmt: skip
+    truth = inputs.truth
+    if truth is not None and unwrap:
+        truth = unwrap_deg(truth)
+    names = _metric_names(inputs, options, truth)
+    # the baselines first: their metrics check the recording itself (a step to measure, a
+    # motion to fit), so a recording that cannot be scored says so before any sweep runs
+    scoring = _Stage(progress, "scoring", 1)
+    metrics = _metrics(inputs, [m for m in names if m != "drift"], baselines, None, windows,
+                       truth)  # fmt: skip
+    scoring.advance()
+    kalman = _KalmanRun(labels=labels)
+    if configs:
+        kalman = _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, baselines,
+                                series=series, with_bias=with_bias or keep_series,
+                                keep=keep_series, filtering=filtering)  # fmt: skip
+    if "drift" in names:  # beside the gyro's drift, the (first) Kalman filter's bias estimate
+        first_bias = kalman.final_bias.get(labels[0]) if labels else None
+        metrics.update(_metrics(inputs, ["drift"], baselines, first_bias, windows, truth))
+    metrics = _merged({m: metrics[m] for m in names}, kalman.metrics, _order(baselines, labels))
+    _check_accuracy(inputs, metrics)
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
@@ -218,6 +275,9 @@ def replay_recording(
     warnings.extend(saturation_warnings(inputs))
     warnings.extend(boot_warnings(inputs))
     t = inputs.t
+    estimates = {name: baselines[name] for name in ("acc", "gyro", "board") if name in baselines}
+    estimates.update(kalman.kept)
+    estimates.update({name: baselines[name] for name in others})
     return TrialResult(
         path=inputs.path,
         experiment=inputs.session.experiment,
@@ -230,13 +290,25 @@ def replay_recording(
         board_match=board_reproduction(inputs),
         warnings=tuple(warnings),
         settled_s=_first_time(t, windows.get("acc")),
-        noise_from_s={name: _first_time(t, mask) for name, mask in windows.items()},
+        noise_from_s={name: _first_time(t, w) for name, w in windows.items()},
         noise_window=window_text,
+        names=_order(baselines, labels),
         estimates=estimates,
-        bias=bias,
-        bias_series=bias_series,
+        bias=kalman.final_bias,
+        bias_series=kalman.kept_bias,
         t=t,
     )
+
+
+def kalman_configs(options: ReplayOptions) -> tuple[KalmanConfig, ...]:
+    """The Kalman configurations a replay runs (none when the Kalman filter is not asked for)."""
+    return options.configs if "kalman" in options.filters else ()
+
+
+def kalman_labels(options: ReplayOptions) -> tuple[str, ...]:
+    """Their estimate names, in order: "kalman" for one, "kalman[q=…,qb=…,r=…]" in a sweep."""
+    configs = kalman_configs(options)
+    return tuple(_kalman_name(c, len(configs)) for c in configs)
 
 
 def unwraps(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> bool:
@@ -245,40 +317,23 @@ def unwraps(inputs: ReplayInputs, options: ReplayOptions = ReplayOptions()) -> b
     return options.unwrap if options.unwrap is not None else inputs.session.experiment.unwraps
 
 
-def run_kalman(
+def filter_rows(
     inputs: ReplayInputs,
     configs: tuple[KalmanConfig, ...],
     *,
     precision: str = "float64",
     unwrap: bool = False,
-    keep_history: bool = False,
-) -> KalmanResult:
-    """The Kalman configurations over a recording, one vectorised pass per boot (replay and
-    tune). The filters start over at each boot's first sample, as the board's does."""
-    parts = [
-        kalman_filter(
-            inputs.acc_angle[s.lo : s.hi],
-            inputs.gyro_rate[s.lo : s.hi],
-            inputs.dt[s.lo : s.hi],
-            configs,
-            precision=precision,
-            unwrap_output=unwrap,
-            keep_history=keep_history,
-        )
-        for s in inputs.spans
-        if s.hi > s.lo
-    ]
-    if len(parts) == 1:
-        return parts[0]
-    if not parts:
-        raise ReplayError(f"{inputs.path} has no samples to filter.")
-    last = parts[-1]
-    return replace(
-        last,
-        angle=np.concatenate([p.angle for p in parts], axis=1),
-        bias=np.concatenate([p.bias for p in parts], axis=1) if keep_history else None,
-        gain=np.concatenate([p.gain for p in parts], axis=1) if keep_history else None,
-    )
+    with_bias: bool = False,
+    buffers: tuple[np.ndarray, np.ndarray | None] | None = None,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """The Kalman configurations over a recording as rows (configuration, sample): the angles
+    in degrees, the bias estimates when ``with_bias`` (else None), and each configuration's
+    final bias (°/s). One vectorised pass per boot: the filters start over at each boot's first
+    sample, as the board's does (replay and tune). ``buffers`` (angles, bias) are reused when
+    given (a sweep's blocks)."""
+    if buffers is None:
+        buffers = _block_buffers(len(inputs.t), len(configs), with_bias)
+    return _filter_block(inputs, configs, precision, unwrap, buffers)
 
 
 def _per_span(inputs: ReplayInputs, estimate) -> np.ndarray:
@@ -308,11 +363,19 @@ class _Stage:
         self.done = max(done, self.done)
 
 
-def _estimates(
-    inputs: ReplayInputs, options: ReplayOptions, unwrap: bool, progress: Progress | None = None
-) -> tuple[dict[str, np.ndarray], tuple[str, ...], dict[str, float]]:
-    """Every angle series by name (the baselines, then the filters asked for), the Kalman
-    labels in config order, and each Kalman label's final bias estimate."""
+def _order(baselines: dict, labels: tuple[str, ...]) -> tuple[str, ...]:
+    """Report order: the accelerometer, gyro and board baselines, the Kalman configurations,
+    then the other filters (as the estimates have always been listed)."""
+    first = [name for name in ("acc", "gyro", "board") if name in baselines]
+    rest = [name for name in baselines if name not in first]
+    return (*first, *labels, *rest)
+
+
+def _baselines(
+    inputs: ReplayInputs, options: ReplayOptions, unwrap: bool, filtering: _Stage
+) -> dict[str, np.ndarray]:
+    """The estimates that are not a Kalman configuration of the sweep: the accelerometer angle,
+    the integrated gyro, the board's own filter, and the other filters asked for."""
     board = inputs.board_angle.astype(np.float64)
     estimates = {
         "acc": unwrap_deg(inputs.acc_angle) if unwrap else inputs.acc_angle,
@@ -321,22 +384,6 @@ def _estimates(
         ),  # fmt: skip
         "board": unwrap_deg(board) if unwrap else board,
     }
-    labels: tuple[str, ...] = ()
-    bias: dict[str, float] = {}
-    bias_series: dict[str, np.ndarray] = {}
-    configs = options.configs if "kalman" in options.filters else ()
-    others = [name for name in ("ahrs", "complementary") if name in options.filters]
-    # a sweep is one pass (tiltlog.kalman): its configurations are done all at once
-    filtering = _Stage(progress, "filtering", len(configs) + len(others))
-    if configs:
-        result = run_kalman(inputs, configs, precision=options.precision, unwrap=unwrap,
-                            keep_history=True)  # fmt: skip
-        labels = tuple(_kalman_name(c, len(configs)) for c in configs)
-        for i, label in enumerate(labels):
-            estimates[label] = np.asarray(result.angle[i], dtype=np.float64)
-            bias[label] = float(result.final_bias[i])
-            bias_series[label] = np.asarray(result.bias[i], dtype=np.float64)
-        filtering.advance(len(configs))
     if "ahrs" in options.filters:
         estimates["ahrs"] = _ahrs_tilt(inputs, unwrap)
         filtering.advance()
@@ -349,8 +396,101 @@ def _estimates(
                                            config, unwrap_output=unwrap),
         )  # fmt: skip
         filtering.advance()
-    return estimates, labels, bias, bias_series
+    return estimates
 
+
+@dataclass
+class _KalmanRun:
+    """What the blocks of a sweep leave behind: their metrics and final biases, and the series
+    when they are kept."""
+
+    labels: tuple[str, ...]
+    metrics: dict = field(default_factory=dict)  # metric -> {label: result}
+    final_bias: dict = field(default_factory=dict)  # label -> °/s
+    kept: dict = field(default_factory=dict)  # label -> angle series
+    kept_bias: dict = field(default_factory=dict)  # label -> bias series
+
+
+def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, baselines, *, series,
+                   with_bias, keep, filtering) -> _KalmanRun:  # fmt: skip
+    """The sweep in blocks within the memory budget: each filtered, scored for all its
+    configurations at once, handed to ``series``, then dropped (or kept)."""
+    configs = options.configs
+    n = len(inputs.t)
+    per_value = 8 * (2 if with_bias else 1)
+    # blocks small enough that a long sweep's bar moves (~PROGRESS_STEPS of them), never so
+    # small that the filter loses its speed (it runs many configurations side by side)
+    steps = max(MIN_BLOCK, -(-len(configs) // PROGRESS_STEPS))
+    budget = min(options.memory_budget_bytes, steps * max(1, n) * per_value)
+    sizes = block_sizes(len(configs), n, bytes_per_value=per_value, budget_bytes=budget)
+    run = _KalmanRun(labels=labels)
+    per_estimate = [name for name in names if METRICS[name].per_estimate]
+    buffers = None
+    lo = 0
+    for size in sizes:
+        block_configs, block_labels = configs[lo : lo + size], labels[lo : lo + size]
+        if keep or buffers is None or buffers[0].shape[0] != size:
+            buffers = _block_buffers(n, size, with_bias)
+        angle, bias, final_bias = filter_rows(inputs, block_configs, precision=options.precision,
+                                              unwrap=unwrap, buffers=buffers)  # fmt: skip
+        run.final_bias.update(zip(block_labels, final_bias.tolist()))
+        metric_inputs = _metric_inputs(inputs, EstimateBlock(block_labels, angle), windows,
+                                       truth, lookup=baselines)  # fmt: skip
+        try:
+            scored = compute_estimate_metrics(per_estimate, metric_inputs)
+        except DataError as err:  # the metric cannot be computed on this recording: say which
+            raise ReplayError(f"{inputs.path}: {err}") from err
+        for name, by_label in scored.items():
+            run.metrics.setdefault(name, {}).update(by_label)
+        if series is not None:
+            series(block_labels, angle, bias)
+        if keep:
+            for i, label in enumerate(block_labels):
+                run.kept[label] = angle[i]
+                if bias is not None:
+                    run.kept_bias[label] = bias[i]
+        filtering.advance(size)
+        lo += size
+    return run
+
+
+def _block_buffers(n: int, size: int, with_bias: bool):
+    """The block's series as rows (configuration, sample), C-contiguous: what the metrics and
+    writers read, one configuration's samples side by side."""
+    angle = np.empty((size, n))
+    bias = np.empty((size, n)) if with_bias else None
+    return angle, bias
+
+
+def _filter_block(inputs, configs, precision, unwrap, buffers):
+    """One block of configurations over every boot (each starts the filter over), into the
+    block's buffers: (angles, bias or None, final bias per configuration)."""
+    angle, bias = buffers
+    with_bias = bias is not None
+    final_bias = np.zeros(len(configs))
+    for span in inputs.spans:
+        if span.hi <= span.lo:
+            continue
+        result = kalman_filter(
+            inputs.acc_angle[span.lo : span.hi],
+            inputs.gyro_rate[span.lo : span.hi],
+            inputs.dt[span.lo : span.hi],
+            configs,
+            precision=precision,
+            unwrap_output=unwrap,
+            keep_history=with_bias,
+        )
+        angle[:, span.lo : span.hi] = result.angle
+        if with_bias:
+            bias[:, span.lo : span.hi] = result.bias
+        final_bias = result.final_bias
+    if not any(span.hi > span.lo for span in inputs.spans):
+        raise ReplayError(f"{inputs.path} has no samples to filter.")
+    return angle, bias, np.asarray(final_bias, dtype=np.float64)
+
+
+MIN_BLOCK = 64  # configurations; below this the filter is bound by each step's latency
+PROGRESS_STEPS = 20
 
 BASELINES = ("acc", "gyro", "board", "complementary", "ahrs")  # scored from the board's window
 
@@ -360,43 +500,43 @@ def noise_windows(
     kalman: dict[str, KalmanConfig],
     estimates,
     from_s: float | None = None,
-    *,
-    scored: Callable[[], None] | None = None,
-) -> tuple[dict[str, np.ndarray], str, list[str]]:
+) -> tuple[dict[str, Window], str, list[str]]:
     """Which samples each estimate's noise counts, how they were chosen, and warnings.
 
     Each Kalman configuration is scored after its own start-up in each boot
-    (tiltlog.metrics.noise.settled_mask); the baselines after the board filter's (the study's
+    (tiltlog.metrics.noise.settled_window); the baselines after the board filter's (the study's
     "after the Kalman filter adjusted"), from each boot's own parameters. So an estimate's
     window depends on the recording and on itself only, never on the other configurations of
-    a sweep. ``from_s`` (--from) gives every estimate the same window instead. ``scored()``,
-    if given, is called as each estimate's window is chosen.
+    a sweep. ``from_s`` (--from) gives every estimate the same window instead. ``estimates``
+    are the names (or a mapping by name) to choose windows for.
     """
     t = inputs.t
+    n = len(t)
     if from_s is not None:
-        mask = t >= from_s
-        if np.count_nonzero(mask) < 4:
+        first = int(np.searchsorted(t, from_s, side="left"))
+        if n - first < 4:
             raise ConfigError(
                 f"--from {from_s:g} s leaves fewer than 4 samples; {inputs.path} lasts "
                 f"{t[-1] if len(t) else 0:.1f} s."
             )
-        if scored is not None:
-            for _ in estimates:
-                scored()
-        return {name: mask for name in estimates}, f"from {from_s:g} s (--from)", []
+        window = Window(n, ((0, first),) if first else ())
+        return {name: window for name in estimates}, f"from {from_s:g} s (--from)", []
     starts = [s.lo for s in inputs.spans]
-    board = settled_mask(inputs.dt, starts, [board_config(s.device) for s in inputs.spans])
+    board = settled_window(inputs.dt, starts, [board_config(s.device) for s in inputs.spans])
     windows, unsettled = {}, []
+    by_config: dict[KalmanConfig, Window] = {}
     for name in estimates:
         config = kalman.get(name)
-        mask = board if config is None else settled_mask(inputs.dt, starts, [config] * len(starts))
-        if np.count_nonzero(mask) < len(t) / 2:  # too short to leave the start-up out
-            first = int(np.argmax(mask)) if mask.any() else len(t)  # none: all of it
-            unsettled.append((name, float(np.sum(inputs.dt[:first]))))
-            mask = np.ones(len(t), dtype=bool)
-        windows[name] = mask
-        if scored is not None:
-            scored()
+        if config is None:
+            window = board
+        else:
+            if config not in by_config:
+                by_config[config] = settled_window(inputs.dt, starts, [config] * len(starts))
+            window = by_config[config]
+        if window.count < n / 2:  # too short to leave the start-up out
+            unsettled.append((name, float(np.sum(inputs.dt[: window.first]))))
+            window = Window.everything(n)
+        windows[name] = window
     text = "each after its own filter's start-up" + (" in each boot" if len(starts) > 1 else "")
     warnings = []
     if unsettled:
@@ -416,44 +556,26 @@ def _estimate_text(name: str) -> str:
     return "the board's filter" if name in BASELINES else name
 
 
-def _first_time(t: np.ndarray, mask: np.ndarray | None) -> float:
+def _first_time(t: np.ndarray, window: Window | None) -> float:
     if not len(t):
         return 0.0
-    return float(t[int(np.argmax(mask))]) if mask is not None and mask.any() else float(t[0])
+    if window is None or window.first >= len(t):
+        return float(t[0])
+    return float(t[window.first])
 
 
-def _metrics(inputs, options, estimates, kalman_bias, windows, unwrap: bool,
-             progress: Progress | None = None) -> dict:  # fmt: skip
-    """The experiment's metrics (or those asked for), and the truth where there is one."""
-    truth = inputs.truth
-    if truth is not None and unwrap:
-        truth = unwrap_deg(truth)
+def _metric_names(inputs: ReplayInputs, options: ReplayOptions, truth) -> list[str]:
     names = list(metric_names(inputs.session.experiment, options.metrics))
     if truth is not None and "truth" not in names:
         names.append("truth")
-    scoring = None
-    if progress is not None:
-        scoring = _Stage(progress, "scoring", len(names) * len(estimates))
-    try:
-        metrics = _compute(names, inputs, estimates, kalman_bias, windows, truth, scoring)
-    except DataError as err:  # the metric cannot be computed on this recording: say which
-        raise ReplayError(f"{inputs.path}: {err}") from err
-    if "accuracy" in metrics and not any(
-        h.error_deg is not None for holds in metrics["accuracy"].values() for h in holds
-    ):
-        raise ReplayError(
-            f"{inputs.path} has no reference angles for the accuracy metric; record with "
-            "--ref-angles 0,30,45,60 (or set reference markers with the digit keys while "
-            "recording), or leave accuracy out with --metrics."
-        )
-    return metrics
+    return names
 
 
-def _compute(names, inputs, estimates, kalman_bias, windows, truth,
-             scoring: _Stage | None = None) -> dict:  # fmt: skip
-    metric_inputs = MetricInputs(
+def _metric_inputs(inputs, estimates, windows, truth, *, lookup, kalman_bias=None) -> MetricInputs:
+    return MetricInputs(
         t=inputs.t,
         estimates=estimates,
+        lookup=lookup,
         gyro_rate=inputs.gyro_rate,
         gyro_xyz=inputs.gyro_xyz,
         gyro_axis=AXES[inputs.device.gyro_axis],
@@ -464,56 +586,41 @@ def _compute(names, inputs, estimates, kalman_bias, windows, truth,
         references=inputs.references,
         truth=truth,
     )
-    if scoring is None:
+
+
+def _metrics(inputs, names, baselines, kalman_bias, windows, truth) -> dict:
+    """The experiment's metrics (or those asked for) of the baselines, with the recording's own
+    figures (drift, the axis check); the truth where there is one."""
+    try:
+        metric_inputs = _metric_inputs(
+            inputs, baselines, windows, truth, lookup=baselines, kalman_bias=kalman_bias
+        )
         return compute_metrics(names, metric_inputs)
-    # One call per metric: compute_metrics computes each on its own, in the order named, so the
-    # dict is the same; the callback hears of each metric, and within one of each estimate.
-    metrics = {}
-    for name in names:
-        start = scoring.done
-        count = len(estimates)
-
-        def finished(k: int, start: int = start, count: int = count) -> None:
-            scoring.to(start + min(k, count))
-
-        watched = replace(metric_inputs, estimates=_Watched(estimates, finished))
-        metrics.update(compute_metrics([name], watched))
-        finished(count)
-    return metrics
+    except DataError as err:  # the metric cannot be computed on this recording: say which
+        raise ReplayError(f"{inputs.path}: {err}") from err
 
 
-class _Watched(Mapping):
-    """The estimates as a metric reads them, telling ``finished(k)`` when a metric computed per
-    estimate has taken k of them and asks for the next. The metrics registry has no hook of
-    its own, and they are most of a sweep's time (300 configurations over 10 min at 1 kHz:
-    ~200 s of ~215). Any other use reads the estimates as they are."""
-
-    def __init__(self, estimates: Mapping[str, np.ndarray], finished: Callable[[int], None]):
-        self._estimates = estimates
-        self._finished = finished
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self._estimates[name]
-
-    def __iter__(self):
-        return iter(self._estimates)
-
-    def __len__(self) -> int:
-        return len(self._estimates)
-
-    def items(self) -> ItemsView:
-        return _WatchedItems(self._estimates, self._finished)
+def _merged(metrics: dict, kalman: dict, order: tuple[str, ...]) -> dict:
+    """The baselines' metrics with the Kalman blocks' merged in, each per-estimate metric's
+    entries in report order."""
+    out = {}
+    for name, value in metrics.items():
+        if name in kalman and isinstance(value, dict):
+            both = {**value, **kalman[name]}
+            value = {est: both[est] for est in order if est in both}
+        out[name] = value
+    return out
 
 
-class _WatchedItems(ItemsView):
-    def __init__(self, estimates: Mapping[str, np.ndarray], finished: Callable[[int], None]):
-        super().__init__(estimates)
-        self._finished = finished
-
-    def __iter__(self):
-        for k, item in enumerate(self._mapping.items(), start=1):
-            yield item
-            self._finished(k)  # asked for the next: the metric is done with this one
+def _check_accuracy(inputs: ReplayInputs, metrics: dict) -> None:
+    if "accuracy" in metrics and not any(
+        h.error_deg is not None for holds in metrics["accuracy"].values() for h in holds
+    ):
+        raise ReplayError(
+            f"{inputs.path} has no reference angles for the accuracy metric; record with "
+            "--ref-angles 0,30,45,60 (or set reference markers with the digit keys while "
+            "recording), or leave accuracy out with --metrics."
+        )
 
 
 def _kalman_name(config: KalmanConfig, count: int) -> str:

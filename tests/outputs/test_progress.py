@@ -30,7 +30,7 @@ from tiltlog.outputs.report import results_json
 from tiltlog.outputs.tune import TuneOptions, _Scorer, _Trial
 from tiltlog.recording.reader import open_recording
 from tiltlog.recording.session import Session
-from tiltlog.replay import ReplayOptions, prepare
+from tiltlog.replay import ReplayOptions, prepare, replay_recording
 
 SWEEP = ("--q", "0.0005,0.001,0.004", "--q-bias", "0.003,0.01")  # 6 configurations
 # what would tell rich the terminal is not one (or a pipe that it is): the pty must decide
@@ -74,18 +74,13 @@ def test_replay_of_one_file_reports_each_stage_up_to_its_total(recording, tmp_pa
     stages = _by_stage(calls)
     name = recording.name
     assert list(stages) == [f"{name}: {s}" for s in (
-        "loading", "filtering", "noise windows", "scoring", "writing MCAP", "writing CSV"
+        "loading", "copying to MCAP", "filtering", "scoring", "writing MCAP", "writing CSV"
     )]  # fmt: skip
     for amounts in stages.values():
         _assert_grows_to_its_total(amounts)
-    # the six configurations as one pass, then the AHRS; every estimate's window, one by one
-    assert stages[f"{name}: filtering"] == [(0, 7), (6, 7), (7, 7)]
-    estimates = len(run.results[0].estimates)  # acc, gyro, board, 6 Kalman, ahrs
-    assert stages[f"{name}: noise windows"] == [(k, estimates) for k in range(estimates + 1)]
-    # scoring moves estimate by estimate, not only metric by metric
-    scoring = stages[f"{name}: scoring"]
-    assert len(scoring) > len(run.results[0].metrics) + 1
-    assert scoring[-1][1] == estimates * len(run.results[0].metrics)
+    # the AHRS, then the six configurations as one block (filtered and scored together)
+    assert stages[f"{name}: filtering"] == [(0, 7), (1, 7), (7, 7)]
+    assert stages[f"{name}: scoring"] == [(0, 1), (1, 1)]  # the baselines' metrics
 
     # what is computed and printed is the same without anyone listening
     quiet = ReplayRequest(files=(recording,), options=options)
@@ -263,3 +258,15 @@ def test_ctrl_c_during_the_simulate_bar_is_one_sentence(tmp_path):
         "it reaches its end)."
     )
     assert not target.exists()
+
+
+def test_a_long_sweep_moves_block_by_block(recording):
+    """300 configurations in five blocks (at least 64 configurations a block, ~20 steps at
+    most), each counted as it is filtered and scored."""
+    grid = kalman_grid("1e-4:1e-2:30log", "0.001:0.01:10log", None)
+    inputs = prepare(open_recording(recording))
+    calls: list[tuple] = []
+    replay_recording(inputs, ReplayOptions(configs=grid), progress=lambda *c: calls.append(c))
+    filtering = [(done, total) for stage, done, total in calls if stage == "filtering"]
+    # ceil(300 / 64) = 5 blocks, made equal: 60 configurations each
+    assert filtering == [(k, 300) for k in range(0, 301, 60)]

@@ -286,9 +286,25 @@ def replay(
             "or two swept parameters, best and default marked."
         ),
     ] = None,
-    force: Annotated[bool, typer.Option(help="Overwrite existing output files.")] = False,
+    jobs: Annotated[
+        int,
+        typer.Option(metavar="N", help="Replay N files at once, each in a process of its own."),
+    ] = 1,
+    memory: Annotated[
+        str,
+        typer.Option(
+            metavar="SIZE",
+            help="Memory for one block of a sweep's series (e.g. 512M, 4G): a sweep runs in "
+            "blocks of configurations this size.",
+        ),
+    ] = "1G",
+    force: Annotated[
+        bool,
+        typer.Option(help="Overwrite existing output files, and write outputs larger than 1 GB."),
+    ] = False,
 ) -> None:
     """Re-run filter configurations over recordings; print the study's metrics."""
+    from tiltlog.estimation.blocks import parse_size
     from tiltlog.estimation.sweep import kalman_grid, split_names
     from tiltlog.outputs.replay_run import ReplayRequest, run_replay
     from tiltlog.replay import ReplayOptions
@@ -300,6 +316,7 @@ def replay(
         precision="float32" if float32 else "float64",
         metrics=split_names(metrics) if metrics else None,
         score_from_s=from_s,
+        memory_budget_bytes=parse_size(memory, "--memory"),
     )
     check_distinct_outputs({"--output": output, "--csv": csv, "--plot": plot})
     if plot is not None:  # before any work: a figure that cannot be drawn or written
@@ -315,6 +332,7 @@ def replay(
             mcap_out=output,
             csv_out=csv,
             force=force,
+            jobs=jobs,
         )
     )
     typer.echo(run.report(json_out))

@@ -32,6 +32,7 @@ EXACT = None
 # A float64 holds 15 significant decimal digits exactly; a column never prints more than that.
 MAX_SIGNIFICANT = 15
 CHUNK_ROWS = 65_536
+CHUNK_CELLS = 4_000_000  # values formatted at once, each up to ~25 bytes of text
 # Names R's read.csv keeps as they are (check.names would rewrite anything else).
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.]*\Z")
 _PAD = 0  # matrix byte meaning "no character here"; dropped before writing
@@ -59,7 +60,8 @@ def write_series_csv(
     path = check_output_path(path, force=force, inputs=inputs)
     names = list(columns)
     _check_names(names)
-    arrays = [np.asarray(columns[name]) for name in names]
+    # an array, or a column that reads its slices on demand (tiltlog.outputs.series_spool)
+    arrays = [_column(columns[name]) for name in names]
     lengths = {len(a) for a in arrays}
     if len(lengths) > 1:
         sizes = ", ".join(f"{n}={len(a)}" for n, a in zip(names, arrays, strict=True))
@@ -69,14 +71,20 @@ def write_series_csv(
         _ColumnFormat.for_array(a, (decimals or {}).get(n, DEFAULT_DECIMALS))
         for n, a in zip(names, arrays, strict=True)
     ]
+    # rows a chunk: fewer when there are many columns, so a chunk's text stays ~100 MB at most
+    chunk = max(1, min(CHUNK_ROWS, CHUNK_CELLS // max(1, len(arrays))))
     with atomic_output(path, force=force) as f:
         f.write((",".join(names) + "\n").encode())
-        for lo in range(0, rows, CHUNK_ROWS):
-            hi = min(lo + CHUNK_ROWS, rows)
+        for lo in range(0, rows, chunk):
+            hi = min(lo + chunk, rows)
             f.write(format_rows([a[lo:hi] for a in arrays], formats))
             if rows_written is not None:
                 rows_written(hi, rows)
     return rows
+
+
+def _column(values):
+    return values if hasattr(values, "max_abs_finite") else np.asarray(values)
 
 
 def _check_names(names: list[str]) -> None:
@@ -108,8 +116,11 @@ class _ColumnFormat:
         if array.dtype.kind == "f":
             if decimals is EXACT:
                 return cls("exact")
-            finite = array[np.isfinite(array)]
-            biggest = float(np.max(np.abs(finite))) if len(finite) else 0.0
+            if hasattr(array, "max_abs_finite"):  # a column read on demand (series_spool)
+                biggest = array.max_abs_finite()
+            else:
+                finite = array[np.isfinite(array)]
+                biggest = float(np.max(np.abs(finite))) if len(finite) else 0.0
             int_digits = len(str(int(biggest)))
             if int_digits + 1 > MAX_SIGNIFICANT:
                 return cls("huge")  # beyond fixed-point: rare, formatted one by one

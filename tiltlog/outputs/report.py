@@ -77,7 +77,7 @@ def _marks(trials: Sequence[TrialResult], figure) -> dict[str, str]:
 
 def _estimates(results: Sequence[TrialResult]) -> list[str]:
     first = results[0]
-    return [name for name in first.estimates if all(name in r.estimates for r in results)]
+    return [name for name in first.names if all(name in r.names for r in results)]
 
 
 def _mean(values: list[float | None]) -> float | None:

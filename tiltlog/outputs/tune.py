@@ -49,13 +49,13 @@ import numpy as np
 from tiltlog.errors import ConfigError, DataError, TuneError
 from tiltlog.estimation.sweep import config_label, kalman_grid
 from tiltlog.kalman import KalmanConfig
-from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy
-from tiltlog.metrics.noise import noise_stats, settled_mask
-from tiltlog.metrics.steps import SETTLING_BAND_DEG, step_response
-from tiltlog.metrics.truth import against_truth
+from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy, hold_accuracy_rows
+from tiltlog.metrics.noise import noise_stats_rows, settled_window
+from tiltlog.metrics.steps import SETTLING_BAND_DEG, step_responses_rows
+from tiltlog.metrics.truth import against_truth_rows
 from tiltlog.outputs.progress import progress
 from tiltlog.recording.reader import open_recording
-from tiltlog.replay import ReplayInputs, prepare, run_kalman, unwraps
+from tiltlog.replay import ReplayInputs, filter_rows, prepare, unwraps
 
 OBJECTIVES = ("truth", "reference", "noise")
 # A configuration must have settled by this share of a recording (and of a hold it is scored
@@ -194,11 +194,13 @@ class _Trial:
         hold_noise: bool,
         truth: bool,
         reference: bool,
-        scored: Callable[[], None] | None = None,
+        scored: Callable[[float], None] | None = None,
     ) -> _Scores:
+        """Every configuration's figures on this recording: filtered as one block of rows, the
+        noise, truth and hold figures of all rows at once (tiltlog.metrics' row functions)."""
         inputs = self.inputs
         n_cfg, n = len(configs), len(inputs.t)
-        result = run_kalman(inputs, configs, unwrap=self.unwrap)
+        angles, _bias, _final = filter_rows(inputs, configs, unwrap=self.unwrap)
         out = _Scores(
             noise=np.full(n_cfg, np.inf),
             response=np.full(n_cfg, np.inf),
@@ -207,45 +209,57 @@ class _Trial:
             starting_up=np.zeros(n_cfg, dtype=bool),
             unjudged=[None] * n_cfg,
         )
-        for i, config in _telling(enumerate(configs), scored):
-            angle = np.asarray(result.angle[i], dtype=np.float64)
-            # past the filter's start-up in each boot (replay's noise window, the same rule)
-            mask = settled_mask(inputs.dt, self.boot_starts, [config] * len(self.boot_starts))
-            settled = int(np.argmax(mask)) if mask.any() else n
-            if truth and inputs.truth is not None:
-                out.rmse[i] = against_truth(inputs.t, angle, inputs.truth).rmse_deg
-            if reference and self.has_references:
-                out.reference[i] = self._reference_error(angle)
-            if np.count_nonzero(mask) < MAX_SETTLING_SHARE * n:
-                out.starting_up[i] = True
-                out.unjudged[i] = STARTING_UP
-                continue
-            if self.kind == "static":
-                out.noise[i] = noise_stats(angle, scored=mask).std_iqr
-                out.response[i] = inputs.t[settled]
-                continue
-            settled_from, reason = self._step_settling(angle)
-            if reason is None:
-                out.response[i] = max(settled_from[k + 1] - self.holds[k].end_s for k in self.steps)
-                if hold_noise:
-                    out.noise[i], reason = self._hold_noise(angle, settled, settled_from)
-            out.unjudged[i] = reason
+        # past the filter's start-up in each boot (replay's noise window, the same rule)
+        windows = [settled_window(inputs.dt, self.boot_starts, [c] * len(self.boot_starts))
+                   for c in configs]  # fmt: skip
+        if truth and inputs.truth is not None:
+            out.rmse[:] = [c.rmse_deg for c in against_truth_rows(inputs.t, angles, inputs.truth)]
+        if reference and self.has_references:
+            out.reference[:] = self._reference_errors(angles)
+        judged = [i for i, w in enumerate(windows) if w.count >= MAX_SETTLING_SHARE * n]
+        for i in set(range(n_cfg)) - set(judged):
+            out.starting_up[i] = True
+            out.unjudged[i] = STARTING_UP
+        if scored is not None:
+            scored(0.5)
+        if judged and self.kind == "static":
+            stats = noise_stats_rows(angles[judged], [windows[i] for i in judged])
+            for i, noise in zip(judged, stats):
+                out.noise[i] = noise.std_iqr
+                out.response[i] = inputs.t[windows[i].first]
+        elif judged:
+            settling = self._step_settling(angles[judged])
+            for i, (settled_from, reason) in zip(judged, settling):
+                if reason is None:
+                    out.response[i] = max(
+                        settled_from[k + 1] - self.holds[k].end_s for k in self.steps
+                    )
+                    if hold_noise:
+                        out.noise[i], reason = self._hold_noise(
+                            angles[i], windows[i].first, settled_from
+                        )
+                out.unjudged[i] = reason
+        if scored is not None:
+            scored(1.0)
         return out
 
-    def _step_settling(self, angle: np.ndarray) -> tuple[dict[int, float], str | None]:
-        """When each hold entered by a step is settled (the steps metric's settling time after
-        the hold before ends), or why it never is."""
+    def _step_settling(self, angles: np.ndarray) -> list[tuple[dict[int, float], str | None]]:
+        """For each row, when each hold entered by a step is settled (the steps metric's
+        settling time after the hold before ends), or why it never is."""
         t = self.inputs.t
-        settled_from = {}
-        for k in self.steps:
-            try:
-                response = step_response(t, angle, before=self.holds[k], after=self.holds[k + 1])
-            except DataError:  # the estimate does not step at all
-                return {}, NEVER_SETTLES
-            if response.settling_time_s is None:
-                return {}, NEVER_SETTLES
-            settled_from[k + 1] = self.holds[k].end_s + response.settling_time_s
-        return settled_from, None
+        out = []
+        for responses in step_responses_rows(t, angles, self.holds):
+            by_start = {r.start_s: r for r in responses}
+            settled_from, reason = {}, None
+            for k in self.steps:
+                response = by_start.get(float(self.holds[k].end_s))
+                # no response: the estimate does not step at all; None: it never settles
+                if response is None or response.settling_time_s is None:
+                    settled_from, reason = {}, NEVER_SETTLES
+                    break
+                settled_from[k + 1] = self.holds[k].end_s + response.settling_time_s
+            out.append((settled_from, reason))
+        return out
 
     def _hold_noise(
         self, angle: np.ndarray, settled: int, settled_from: dict[int, float]
@@ -275,28 +289,22 @@ class _Trial:
             return math.inf, HOLD_UNSETTLED
         return float(np.mean([h.std_deg for h in held])), None
 
-    def _reference_error(self, angle: np.ndarray) -> float:
+    def _reference_errors(self, angles: np.ndarray) -> np.ndarray:
+        """Each row's mean |error| of the holds with a reference angle (NaN: none measurable)."""
         held = [h for h in self.holds if h.reference_deg is not None]
         try:
-            errors = [abs(h.error_deg) for h in hold_accuracy(self.inputs.t, angle, held)]
+            rows = hold_accuracy_rows(self.inputs.t, angles, held)
         except DataError:
-            return math.nan
-        return float(np.mean(errors)) if errors else math.nan
+            return np.full(len(angles), np.nan)
+        return np.array([
+            float(np.mean([abs(h.error_deg) for h in row])) if row else np.nan for row in rows
+        ])  # fmt: skip
 
     def describe(self) -> str:
         name = self.path.name
         if self.kind == "static":
             return f"{name} (static)"
         return f"{name} ({len(self.steps)} step{'s' if len(self.steps) != 1 else ''})"
-
-
-def _telling(items, done: Callable[[], None] | None):
-    """items, calling done() as each has been dealt with (the loop asks for the next): a
-    recording's configurations take seconds each, so the grid's bar moves with them."""
-    for item in items:
-        yield item
-        if done is not None:
-            done()
 
 
 def _holds(inputs: ReplayInputs) -> tuple[Hold, ...]:
@@ -414,23 +422,19 @@ class _Scorer:
         done: Callable[[float], None] | None = None,
     ) -> list[Candidate]:
         objective = self.options.objective
-        work, count = len(configs) * len(self.trials), 0
-
-        def scored() -> None:
-            nonlocal count
-            count += 1
-            done(count / work)
-
-        scores = {
-            id(trial): trial.score(
+        scores = {}
+        for k, trial in enumerate(self.trials):
+            # each recording's share of the work, as its block of configurations goes on
+            told = (
+                None if done is None else (lambda share, k=k: done((k + share) / len(self.trials)))
+            )
+            scores[id(trial)] = trial.score(
                 configs,
                 hold_noise=trial.kind == "steps" and trial in self.noise_from,
                 truth=objective == "truth",
                 reference=objective == "reference",
-                scored=None if done is None else scored,
+                scored=told,
             )
-            for trial in self.trials
-        }
         self.evaluations += len(configs)
         candidates = []
         for i, config in enumerate(configs):

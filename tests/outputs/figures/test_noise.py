@@ -53,13 +53,13 @@ def test_the_series_are_the_estimates_over_their_noise_windows(static):
     for name in ESTIMATES:
         x, y = xy(line(series, name))
         np.testing.assert_array_equal(x, result.t)
-        window = windows[name]
+        window = windows[name].mask()
         assert 0 < window.sum() < len(window)  # the start-up is left out
         np.testing.assert_array_equal(y[window], result.estimates[name][window])
         assert np.isnan(y[~window]).all()
         assert x[np.isfinite(y)][0] == result.noise_from_s[name]
     # zoomed to the counted samples (the axes hold all of them, and little more)
-    counted = np.concatenate([result.estimates[n][windows[n]] for n in ESTIMATES])
+    counted = np.concatenate([result.estimates[n][windows[n].mask()] for n in ESTIMATES])
     low, high = series.get_ylim()
     assert low <= counted.min() and counted.max() <= high
     assert high - low < 1.2 * np.ptp(counted)

@@ -58,7 +58,7 @@ class PlotTrial:
         result = self.result
         kalman = dict(zip(result.labels, result.configs))
         windows, _text, _warnings = noise_windows(self.inputs, kalman, result.estimates)
-        return windows
+        return {name: window.mask() for name, window in windows.items()}
 
 
 def replay_options(kind: Kind) -> ReplayOptions:
