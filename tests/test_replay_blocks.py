@@ -80,8 +80,8 @@ def test_the_outputs_stream_to_the_same_files_whatever_the_budget(recordings, tm
         )  # fmt: skip
         assert sorted(p.name for p in folder.iterdir()) == ["r.configs.csv", "r.csv", "r.mcap"]
         with (folder / "r.mcap").open("rb") as f:
-            messages = [(c.topic, m.log_time, m.data)
-                        for _, c, m in make_reader(f).iter_messages(log_time_order=False)]  # fmt: skip
+            read = make_reader(f).iter_messages(log_time_order=False)
+            messages = [(c.topic, m.log_time, m.data) for _, c, m in read]
         files[budget] = ((folder / "r.csv").read_bytes(), messages)
     assert files[SMALL] == files[1 << 30]
     csv, messages = files[SMALL]

@@ -47,7 +47,9 @@ def test_above_the_limit_replay_refuses_before_any_work(recording, tmp_path, mon
     assert (tmp_path / "r.mcap").stat().st_size > 100_000
 
 
-@pytest.mark.parametrize(("size", "text"), [(999, "999 bytes"), (1_500, "1.5 kB"),
-                                            (826_000_000, "826.0 MB"), (1.2e9, "1.2 GB")])  # fmt: skip
+SIZES = [(999, "999 bytes"), (1_500, "1.5 kB"), (826_000_000, "826.0 MB"), (1.2e9, "1.2 GB")]
+
+
+@pytest.mark.parametrize(("size", "text"), SIZES)
 def test_sizes_are_said_plainly(size, text):
     assert output_size.human_size(size) == text
