@@ -1,22 +1,31 @@
-"""Simulated device speed: simulated seconds per wall second at speed=max, 100 Hz and 1 kHz.
+"""Simulated device speed at 1 kHz (and 100 Hz), as simulated seconds per wall second, each
+beside its floor, timed in one process with benchmarks/harness.py (interleaved, the same
+repeats, minimum and median, ratio of each).
 
-Beside it, in the same run, the firmware loop alone: the same Firmware.step() driven the same
-way in virtual time, but on a trivial bus that returns a constant 14-byte buffer and a port
-that swallows every frame (no sensor model, no emulated chip, no TRUTH frames, no buffering).
-The device's figure is the whole chain the recorder reads through sim://: firmware loop +
-emulated MPU6050 + truth + frame encoding (target: >= 100x real time at 1 kHz). CPU seconds are
-printed too: on a shared machine they vary less than wall seconds.
+The floor is the firmware loop alone: the same Firmware.step() driven the same way in virtual
+time, but on a trivial bus that returns a constant 14-byte buffer and a port that swallows
+every frame (no sensor model, no emulated chip, no TRUTH frames, no buffering). Beside it:
 
-    .venv/bin/python benchmarks/sim.py [virtual seconds per run, default 20]
+* the device: the whole chain the recorder reads through sim:// (firmware loop + emulated
+  MPU6050 + truth + frame encoding), read in this process as the recorder reads it;
+* ``tiltlog simulate long --rate 1000 --duration S`` as a user runs it, the whole process
+  (start-up, the board in its own process, decode, convert, write, fsync every second, the
+  rename at the end). Target: >= 100x real time at 1 kHz.
+
+    .venv/bin/python benchmarks/sim.py [virtual seconds per run, default 20] [repeats, 5]
 """
 
 from __future__ import annotations
 
+import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from harness import compare, print_comparison  # noqa: E402
 
 from tiltlog.firmware import binary_protocol as bp  # noqa: E402
 from tiltlog.firmware.main import Firmware  # noqa: E402
@@ -24,7 +33,7 @@ from tiltlog.sim.clock import VirtualClock  # noqa: E402
 from tiltlog.sim.device import SimulatedDevice  # noqa: E402
 from tiltlog.sim.url import parse_sim_url  # noqa: E402
 
-REPEATS = 3
+ROOT = Path(__file__).resolve().parent.parent
 
 
 class ConstantBus:
@@ -50,48 +59,81 @@ class NullPort:
         return None
 
 
-def firmware_alone(rate: int, seconds: float) -> tuple[float, float]:
-    """(wall s, cpu s) for `seconds` of virtual time of the bare firmware loop."""
+def firmware_alone(rate: int, seconds: float) -> None:
+    """`seconds` of virtual time of the bare firmware loop."""
     clock = VirtualClock()
     fw = Firmware(ConstantBus(), clock, NullPort(), config={"sample_rate_hz": rate})
     fw.start()
     fw._command(bp.CMD_START, 0, b"", clock.ticks_us())
     end = clock.now_ns() + round(seconds * 1e9)
     step, ticks_us, ticks_diff, sleep_us = fw.step, clock.ticks_us, clock.ticks_diff, clock.sleep_us
-    wall, cpu = time.perf_counter(), time.process_time()
     while clock.now_ns() < end:
         wait = ticks_diff(step(), ticks_us())
         if wait > 0:
             sleep_us(wait)
-    return time.perf_counter() - wall, time.process_time() - cpu
 
 
-def device(rate: int, seconds: float) -> tuple[float, float]:
-    """(wall s, cpu s) for `seconds` of virtual time read through the SimulatedDevice."""
+def device(rate: int, seconds: float) -> None:
+    """`seconds` of virtual time read through the SimulatedDevice, as the recorder reads it."""
     dev = SimulatedDevice(parse_sim_url(f"sim://static?rate={rate}&duration={seconds + 10:g}"))
     dev.read(4096, timeout=0)
     dev.write(bytes(bp.Encoder().command(bp.CMD_START)))
     end = dev.virtual_time_s + seconds
-    wall, cpu = time.perf_counter(), time.process_time()
     while dev.virtual_time_s < end:
-        dev.read(65536, timeout=0)
-    return time.perf_counter() - wall, time.process_time() - cpu
+        dev.read(max(dev.in_waiting, 1), timeout=0)
+
+
+def simulate(rate: int, seconds: float, output: Path) -> None:
+    """The whole `tiltlog simulate` process."""
+    subprocess.run(
+        [sys.executable, "-m", "tiltlog", "simulate", "long", "-o", str(output), "--force"]
+        + ["--rate", str(rate), "--duration", f"{seconds:g}"],
+        check=True,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+    )
+
+
+def show(result, seconds: float, rate: int) -> None:
+    print_comparison(result, unit_count=seconds * rate, unit="sample", scale=1e6, scale_name="us")
+    for timing in (result.baseline, result.subject):
+        print(
+            f"    {timing.name}: {seconds / timing.best:.0f}x real time (min), "
+            f"{seconds / timing.median:.0f}x (median)"
+        )
 
 
 def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
-    print(
-        f"simulated seconds per wall second (CPU second), best of {REPEATS}, "
-        f"{seconds:g} s of virtual time per run"
-    )
-    print(f"{'rate':>6}  {'firmware loop alone':>22}  {'device (sim://)':>22}  {'µs/sample':>9}")
-    for rate in (100, 1000):
-        alone = min(firmware_alone(rate, seconds) for _ in range(REPEATS))
-        full = min(device(rate, seconds) for _ in range(REPEATS))
-        per_sample = full[0] / (seconds * rate) * 1e6
-        print(
-            f"{rate:>4} Hz  {seconds / alone[0]:>10.0f}x ({seconds / alone[1]:>7.0f}x)  "
-            f"{seconds / full[0]:>10.0f}x ({seconds / full[1]:>7.0f}x)  {per_sample:>9.2f}"
+    repeats = int(sys.argv[2]) if len(sys.argv) > 2 else 5
+    print(f"{seconds:g} s of virtual time per run, {repeats} repeats")
+    with tempfile.TemporaryDirectory(prefix="tiltlog-bench-") as tmp:
+        output = Path(tmp) / "sim.mcap"
+        for rate in (1000, 100):
+            print(f"\n{rate} Hz: the device through sim:// beside the firmware loop alone")
+            show(
+                compare(
+                    "firmware loop alone",
+                    lambda rate=rate: firmware_alone(rate, seconds),
+                    "device (sim://)",
+                    lambda rate=rate: device(rate, seconds),
+                    repeats=repeats,
+                ),
+                seconds,
+                rate,
+            )
+        rate = 1000
+        print(f"\n{rate} Hz: the whole `tiltlog simulate` process beside the firmware loop alone")
+        show(
+            compare(
+                "firmware loop alone",
+                lambda: firmware_alone(rate, seconds),
+                "tiltlog simulate (whole process)",
+                lambda: simulate(rate, seconds, output),
+                repeats=repeats,
+            ),
+            seconds,
+            rate,
         )
 
 

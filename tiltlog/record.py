@@ -41,6 +41,22 @@ DEVICE_TEXT_CHARS = 200  # the most of what the device printed that an error mes
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
 REPLY_TIMEOUT_S = 3.0
 READ_CHUNK = 65536
+# While streaming, a read waits until this long after the previous one unless a batch's worth
+# is already waiting. Each read costs the recorder a fixed amount whatever it brings (a batch
+# to decode, convert and write: a few hundred µs here), and a USB full-speed port hands over
+# 64 bytes, two samples, at a time: read as they came, a 1 kHz board cost 3-4 times the CPU
+# per sample that 16 KB reads do (benchmarks/record.py). 50 ms is the port's read timeout
+# (tiltlog.recording.ports), how long the loop already waits on a silent port, so Ctrl-C and
+# the live panel (redrawn every 250 ms) are served as promptly as before. The wait is counted
+# from the previous read, so it never adds to a slow iteration (an fsync): reads are at most
+# max(50 ms, one iteration) apart, and 50 ms of a 1 kHz board (1.6 KB) sits well inside the
+# kernel's 4 KB tty buffer (~125 ms of data).
+BATCH_WAIT_S = 0.05
+# A batch's worth: half that tty buffer (in_waiting never reaches 4 KB on a tty). After a
+# read that brought this much the stream is faster than the wait could gather (a backlog, a
+# simulated board at full speed behind a pty, whose 4 KB would otherwise be all a wait ever
+# got): the next read does not wait.
+BATCH_BYTES = 2048
 
 
 @dataclass(frozen=True)
@@ -64,6 +80,9 @@ class RecordOptions:
     # HOST:PORT of a live Foxglove view (tiltlog.recording.live_view) served while recording;
     # None: no view.
     foxglove: str | None = None
+    # A sim:// board runs in a process of its own, making its bytes while this one records
+    # (tiltlog.sim.ahead): the same file, on two cores (tiltlog simulate). Other ports ignore it.
+    ahead: bool = False
 
     def filter_values(self) -> dict[str, float]:
         """The filter parameters asked for, by DeviceInfo field name."""
@@ -214,6 +233,8 @@ class _Link:
         self.resets_to_handle = 0  # board resets seen: it idles again until told to stream
         self.hellos = 0  # HELLO frames seen: one after a SET_FILTER confirms it
         self.filter: dict[str, float] | None = None  # what SET_FILTER set, kept for resets
+        self._last_read = 0.0  # time.monotonic() after the latest read
+        self._last_size = 0  # the bytes it brought
 
     def send(self, encoded: tuple[int, bytes]) -> int:
         seq, frame = encoded
@@ -223,13 +244,25 @@ class _Link:
             raise _as_disconnect(err) from err
         return seq
 
-    def pump(self) -> int:
-        """Reads what is there (waits up to the port timeout) and records it; returns bytes."""
+    def pump(self, *, batch_s: float = 0.0) -> int:
+        """Reads what is there (waits up to the port timeout) and records it; returns bytes.
+        batch_s: unless BATCH_BYTES wait or the previous read brought as much, let bytes
+        gather until that long after the previous read (BATCH_WAIT_S says why); 0 (answers to
+        commands): read at once."""
         try:
             waiting = self.port.in_waiting
+            if batch_s and waiting < BATCH_BYTES and self._last_size < BATCH_BYTES:
+                pause = self._last_read + batch_s - time.monotonic()
+                if pause > 0:
+                    time.sleep(pause)
+                    waiting = self.port.in_waiting
             data = self.port.read(min(max(waiting, 1), READ_CHUNK))
         except Exception as err:
             raise _as_disconnect(err) from err
+        # After a read that waited out the timeout for nothing, the next one does not wait
+        # again first: a silent port comes round every timeout, as it did.
+        self._last_read = time.monotonic() if data else -math.inf
+        self._last_size = len(data)
         now = time.time_ns()
         batch = (
             self.decoder.feed(data, time.monotonic_ns())
@@ -328,7 +361,7 @@ def record_session(
     # The live view listens before the port is opened: an address in use is refused before
     # anything is asked of the board. It stops after the file is finished, however it ends.
     with _live_view(options.foxglove, announce) as view:
-        port = open_port(options.port)
+        port = open_port(options.port, ahead=options.ahead)
         try:
             scenario = getattr(port, "scenario", None)  # what a simulated board plays
             session = _session(options, scenario)
@@ -526,7 +559,7 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
     last_samples, last_rate_t = 0, time.monotonic()
     seen_s = writer.seen_s  # device time at the last flush
     while stop.reason is None:
-        link.pump()
+        link.pump(batch_s=BATCH_WAIT_S)
         if link.resets_to_handle:
             # A reset board boots idle (new HELLO, seq 0): ask it to stream again.
             link.resets_to_handle = 0

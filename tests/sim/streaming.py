@@ -37,7 +37,7 @@ class Capture:
         batch = self.decoder.feed(data)
         if len(batch.samples):
             self.blocks.append(batch.samples)
-        for _, record in batch.events:
+        for _, record in batch.in_order():  # TRUTH frames among the rest, in stream order
             self.events.append(record)
             # A reset board idles until told to stream again, like the real one.
             if isinstance(record, Reset) and self.restart_after_reset:

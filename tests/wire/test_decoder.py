@@ -108,7 +108,7 @@ def decoded_items(batch):
             items.append(("frame", sample_frames[start : start + bp.SAMPLE_FRAME_SIZE]))
         done = max(done, index)
 
-    for index, rec in batch.events:
+    for index, rec in batch.in_order():
         samples_until(index)
         if isinstance(rec, TextLine):
             items.append(("text", rec.text))
@@ -450,7 +450,8 @@ def test_truth_repeats_its_sample_and_is_outside_the_sequence():
         seq = enc.seq
         data += bytes(enc.sample(1000 * k, bytes(14), 0.0)) + bytes(enc.truth(seq, 1000 * k, 1, 2))
     batch = decode_all(data)
-    truths = [r for _, r in batch.events if isinstance(r, Truth)]
+    assert not any(isinstance(r, Truth) for _, r in batch.events)  # they come as columns
+    truths = batch.truths.records()
     assert [t.seq for t in truths] == batch.samples.seq.tolist()
     assert [t.device_time_ns for t in truths] == batch.samples.device_time_ns.tolist()
     assert batch.stats.sequence_gaps == 0 and batch.stats.frames_lost == 0
@@ -541,3 +542,57 @@ def test_recorder_loop_over_a_pty():
     texts = [r.text for _, r in batch.events if isinstance(r, TextLine)]
     assert texts == ["MicroPython v1.23.0 on 2024-06-02; Raspberry Pi Pico", ">>> "] + ["tick"] * 3
     assert [i for i, r in batch.events if isinstance(r, Status)] == [1000, 2000, 3000]
+
+
+def _simulated_stream(seed: int) -> bytes:
+    """What a simulated board sends: SAMPLE + TRUTH pairs, with STATUS frames, a reset whose
+    HELLO is lost (the clock steps back, seq restarts), a ticks wrap and some damaged bytes."""
+    rng = np.random.default_rng(seed)
+    enc = bp.Encoder()
+    out = bytearray(enc.hello(hello_info()))
+    t_us = bp.TICKS_PERIOD_RP2040 - 300_000  # wraps during the first boot
+    for k in range(1500):
+        if k == 900:  # a reset: a new encoder (seq 0), ticks from near 0, its HELLO lost
+            enc, t_us = bp.Encoder(), 5_000
+        seq = enc.seq
+        t_us = (t_us + 1000) % bp.TICKS_PERIOD_RP2040
+        frame = bytearray(enc.sample(t_us, rng.bytes(14), float(k)))
+        truth = bytearray(enc.truth(seq, t_us, float(rng.normal()), float(rng.normal())))
+        if k % 311 == 7:
+            frame[10] ^= 0x10  # a flipped bit: the pair is left to the slow paths
+        if k % 257 == 100:
+            del truth[5]  # a lost byte in the truth
+        out += frame + truth
+        if k % 200 == 199:
+            out += enc.status(status_values(t_us, k))
+    return bytes(out)
+
+
+def _decoded(data: bytes, piece: int):
+    dec = StreamDecoder()
+    batches = [dec.feed(data[i : i + piece]) for i in range(0, len(data), piece)]
+    return merge_batches([*batches, dec.finish()])
+
+
+def test_sample_truth_pairs_decode_as_the_frame_by_frame_path_does():
+    """Fed whole, the pairs take the fast path; fed in pieces shorter than a pair, every TRUTH
+    goes the general path one frame at a time: the same records, in the same places."""
+    data = _simulated_stream(3)
+    whole = _decoded(data, len(data))
+    for piece in (7, 53, 4096):
+        part = _decoded(data, piece)
+        assert part.in_order() == whole.in_order()
+        assert part.events == whole.events
+        for name in ("index", "event_pos", "seq", "t_us", "device_time_ns", "boot", "angle_deg"):
+            assert np.array_equal(getattr(part.truths, name), getattr(whole.truths, name)), name
+        assert part.frames == whole.frames
+        assert part.stats == whole.stats
+    assert whole.stats.resets == 1 and whole.stats.crc_errors > 0
+    assert len(whole.truths) > 1400
+    truths = whole.truths
+    # each truth describes the sample just before it, unless that sample was damaged
+    before = truths.index - 1
+    own = truths.seq == whole.samples.seq[before]
+    assert own.sum() >= len(truths) - 5
+    assert np.array_equal(truths.device_time_ns[own], whole.samples.device_time_ns[before][own])
+    assert np.array_equal(truths.boot[own], whole.samples.boot[before][own])

@@ -103,6 +103,7 @@ def simulate_to_file(
                             note=note,
                             force=True,
                             live=False,
+                            ahead=True,
                         ),
                         display=seen,
                     )

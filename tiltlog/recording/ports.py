@@ -45,8 +45,10 @@ def resolve_port(spec: str) -> str:
     return boards[0].device
 
 
-def open_port(spec: str, *, timeout: float = READ_TIMEOUT_S):
-    """Opens a port for the recorder: exclusive (no second program can read our bytes)."""
+def open_port(spec: str, *, timeout: float = READ_TIMEOUT_S, ahead: bool = False):
+    """Opens a port for the recorder: exclusive (no second program can read our bytes).
+    ahead: a sim:// board runs in a process of its own, making its bytes while the recorder
+    writes (tiltlog.sim.ahead; `tiltlog simulate`); other ports ignore it."""
     import serial
 
     register_url_handlers()
@@ -56,7 +58,11 @@ def open_port(spec: str, *, timeout: float = READ_TIMEOUT_S):
         if not _is_url(device):
             kwargs["exclusive"] = True
         # Baud rate is ignored by USB CDC, but pyserial wants one.
-        return serial.serial_for_url(device, baudrate=115200, **kwargs)
+        port = serial.serial_for_url(device, baudrate=115200, do_not_open=True, **kwargs)
+        if ahead and hasattr(port, "ahead"):
+            port.ahead = True
+        port.open()
+        return port
     except serial.SerialException as err:
         raise _port_error(device, err) from err
     except ValueError as err:  # pyserial's answer to a malformed URL or option

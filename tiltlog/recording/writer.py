@@ -32,7 +32,18 @@ from tiltlog.wire import units
 from tiltlog.wire.clock import boot_spans
 from tiltlog.wire.columns import pack_truth_frames
 from tiltlog.wire.device_info import DeviceInfo
-from tiltlog.wire.records import Batch, Error, Hello, LinkStats, Log, Reset, Status, TextLine, Truth
+from tiltlog.wire.records import (
+    Batch,
+    Error,
+    Hello,
+    LinkStats,
+    Log,
+    Reset,
+    Status,
+    TextLine,
+    Truth,
+    Truths,
+)
 
 # The decoder's counters each file keeps, under the decoder's own names.
 SUMMARY_COUNTERS = (
@@ -189,23 +200,25 @@ class RecordingWriter:
         """Everything one decoder batch holds, in stream order."""
         self._host_time(host_ns)
         samples = batch.samples
+        truths = batch.truths
         start = 0
-        truths: list[Truth] = []  # a TRUTH follows its SAMPLE: written after the samples' run
-        for index, record in batch.events:
-            if isinstance(record, Truth):
-                truths.append(record)  # splitting the run per TRUTH cost ~150 µs a sample
-                continue
+        # A TRUTH follows its SAMPLE: the truths before an event are written after the samples'
+        # run up to it (splitting the run per TRUTH cost ~150 µs a sample), as columns.
+        places = truths.event_pos
+        written = 0
+        for k, (index, record) in enumerate(batch.events):
             if index > start:
                 self._samples(batch, start, index, host_ns)
                 start = index
-            if truths:
-                self._truths(truths, host_ns)
-                truths = []
+            if written < len(truths) and places[written] <= k:
+                upto = int(np.searchsorted(places, k, side="right"))
+                self._truths(truths, written, upto, host_ns)
+                written = upto
             self._record(record, host_ns)
         if len(samples) > start:
             self._samples(batch, start, len(samples), host_ns)
-        if truths:
-            self._truths(truths, host_ns)
+        if written < len(truths):
+            self._truths(truths, written, len(truths), host_ns)
         # Batches and chunks close here, after the batch's TRUTH frames: they stay in the
         # FrameBatch of their samples, so a batch lost to damage takes no other's truth.
         if self._pending_count >= layout.FRAME_BATCH_MAX:
@@ -216,8 +229,8 @@ class RecordingWriter:
     def _record(self, record, host_ns: int) -> None:
         if isinstance(record, Hello):
             self._hello(record)
-        elif isinstance(record, Truth):
-            self._truths([record], host_ns)
+        elif isinstance(record, Truth):  # (a decoder's batches carry them as columns)
+            self._truths(Truths.from_record(record), 0, 1, host_ns)
         elif isinstance(record, Status):
             self._status(record, host_ns)
         elif isinstance(record, Log):
@@ -353,32 +366,29 @@ class RecordingWriter:
         body = messages.board_scene_message(lt, layout.BOARD_FRAME)
         self._add(layout.BOARD_SCENE.topic, [lt], [body], [lt])
 
-    def _truths(self, records: list[Truth], host_ns: int) -> None:
+    def _truths(self, truths: Truths, lo: int, hi: int, host_ns: int) -> None:
+        """/truth and the lossless store of the TRUTH frames lo..hi of a batch."""
         if self._first_time_ns is None:
             return
+        time_ns = truths.device_time_ns[lo:hi]
+        keep = slice(lo, hi)
         if self.limit_s is not None:  # like the samples: none past the end of the recording
             end = self._first_time_ns + self.limit_s * 1e9
-            records = [r for r in records if r.device_time_ns <= end]
-            if not records:
+            kept = time_ns <= end
+            if not kept.all():
+                keep = np.flatnonzero(kept) + lo
+                time_ns = truths.device_time_ns[keep]
+            if not len(time_ns):
                 return
-        time_ns = np.array([r.device_time_ns for r in records], dtype=np.int64)
+        angle, rate = truths.angle_deg[keep], truths.rate_dps[keep]
         self._add(
             layout.TRUTH.topic,
             (time_ns - self._first_time_ns + self._offset_ns).tolist(),
-            messages.truth_messages(
-                self.device_seconds(time_ns),
-                np.array([r.angle_deg for r in records]),
-                np.array([r.rate_dps for r in records]),
-            ),
-            [host_ns] * len(records),
+            messages.truth_messages(self.device_seconds(time_ns), angle, rate),
+            [host_ns] * len(time_ns),
         )
         self._pending_truth.append(
-            pack_truth_frames(
-                [r.seq for r in records],
-                [r.t_us for r in records],
-                [r.angle_deg for r in records],
-                [r.rate_dps for r in records],
-            )
+            pack_truth_frames(truths.seq[keep], truths.t_us[keep], angle, rate)
         )
         self._pending_truth_times.extend((time_ns - self._first_time_ns).tolist())
 

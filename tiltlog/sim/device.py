@@ -90,6 +90,12 @@ class _HeldAfterEnd:
         return MotionTruth(truth.angle_deg, rate, accel, truth.radius_m)
 
 
+def played_scenario(options: SimOptions) -> Scenario:
+    """The scenario a board with these options plays: its motion, held after its end."""
+    scenario = make_scenario(options.scenario, options.scenario_options)
+    return replace(scenario, motion=_HeldAfterEnd(scenario.motion, scenario.duration_s))
+
+
 class BoardClock:
     """The board's view of time: MicroPython's ``time`` API over the physical clock, with the
     ticks counted from the board's last reset (physical time goes on through a reset)."""
@@ -141,9 +147,9 @@ class _ReadTimer:
         self._read = i2c.readfrom_mem_into
         self.last_read_ns = 0
 
-    def readfrom_mem_into(self, addr, memaddr, buf, **kwargs):
+    def readfrom_mem_into(self, addr, memaddr, buf, *, addrsize: int = 8):
         self.last_read_ns = self._clock._now_ns
-        self._read(addr, memaddr, buf, **kwargs)
+        self._read(addr, memaddr, buf, addrsize=addrsize)
 
     def __getattr__(self, name):
         return getattr(self._i2c, name)
@@ -200,10 +206,7 @@ class SimulatedDevice:
         self.options = options
         plan = options.faults
         seed = options.seed
-        scenario = make_scenario(options.scenario, options.scenario_options)
-        self.scenario: Scenario = replace(
-            scenario, motion=_HeldAfterEnd(scenario.motion, scenario.duration_s)
-        )
+        self.scenario: Scenario = played_scenario(options)
         self.hardware = build_hardware(self.scenario, params=params, eio=_eio_schedule(plan, seed))
         self._phys = self.hardware.clock
         self.board_clock = BoardClock(self._phys, start_us=options.ticks_start)
@@ -526,8 +529,12 @@ class SimulatedDevice:
         truth = self.scenario.truth(np.array(self._truth_ns, dtype=float) * 1e-9)
         frames = pack_truth_frames(seq, t_us, truth.angle_deg, truth.rate_dps)
         size = TRUTH_FRAME_SIZE
-        for i, p in enumerate(pos):
-            out[p : p + size] = frames[i * size : (i + 1) * size]
+        # Every blank filled in at once (a slice assignment each was a tenth of the device's
+        # time per sample); the view is let go before _out changes size again.
+        view = np.frombuffer(out, np.uint8)
+        places = np.array(pos)[:, None] + np.arange(size)
+        view[places] = np.frombuffer(frames, np.uint8).reshape(-1, size)
+        del view
         pos.clear()
         self._truth_ns.clear()
         self._truth_fixed.clear()

@@ -79,6 +79,7 @@ class EmulatedI2C:
         self._ns_per_bit = 1e9 / freq if transfer_time else 0.0
         self._eio = _EioInjector(eio) if eio is not None else None
         self._pointer: dict[int, int] = {}
+        self._wire: dict[int, int] = {}  # transfer bytes -> its wire time, ns (_wire_ns)
         self.eio_injected = 0  # how many OSError(5) this bus has raised
         self.transfers = 0
         for device in devices:
@@ -110,6 +111,14 @@ class EmulatedI2C:
         # 9 clocks a byte (8 data + ACK) plus start/stop conditions.
         self.clock.advance_ns(int((wire_bytes * 9 + 3) * self._ns_per_bit))
 
+    def _wire_ns(self, wire_bytes: int) -> int:
+        """What _finish lets pass, worked out once per transfer size (the burst read's is
+        asked for every sample)."""
+        ns = self._wire.get(wire_bytes)
+        if ns is None:
+            ns = self._wire[wire_bytes] = max(0, int((wire_bytes * 9 + 3) * self._ns_per_bit))
+        return ns
+
     # -- machine.I2C API ---------------------------------------------------------------------------
 
     def scan(self) -> list[int]:
@@ -120,7 +129,7 @@ class EmulatedI2C:
         n = len(buf)
         device = self._device(addr, n + 3)
         buf[:] = device.read(memaddr, n)
-        self._finish(n + 3)
+        self.clock._now_ns += self._wire_ns(n + 3)  # (_finish, for the hot path)
 
     def readfrom_mem(self, addr: int, memaddr: int, nbytes: int, *, addrsize: int = 8) -> bytes:
         device = self._device(addr, nbytes + 3)

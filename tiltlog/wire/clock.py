@@ -109,5 +109,7 @@ def boot_spans(boot: np.ndarray) -> list[tuple[int, int]]:
     boot = np.asarray(boot)
     if len(boot) == 0:
         return []
+    if boot[0] == boot[-1] and (boot == boot[0]).all():
+        return [(0, len(boot))]  # one boot (nearly always): the recorder asks every batch
     edges = np.concatenate(([0], np.flatnonzero(np.diff(boot)) + 1, [len(boot)])).tolist()
     return list(zip(edges[:-1], edges[1:]))

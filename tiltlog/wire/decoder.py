@@ -6,11 +6,14 @@ Feed it whatever the port returned; each ``feed()`` returns a ``Batch``:
   seq, t_us, raw counts, the board's angle, unwrapped ``device_time_ns``, ``boot`` index),
   decoded in bulk (tiltlog.wire.columns), never one Python object per sample, and
   ``batch.frames``, those frames' bytes;
-* ``batch.events`` — the rest, in stream order, as ``(index, record)`` pairs: ``index`` is the
-  number of this batch's samples that came before the record. Records are ``Hello``,
-  ``Status``, ``Ack``, ``Error``, ``Log``, ``Truth``, ``TextLine``, ``Reset`` and ``Frame``
+* ``batch.events`` — the rest but TRUTH frames, in stream order, as ``(index, record)`` pairs:
+  ``index`` is the number of this batch's samples that came before the record. Records are
+  ``Hello``, ``Status``, ``Ack``, ``Error``, ``Log``, ``TextLine``, ``Reset`` and ``Frame``
   (a CRC-valid frame of unknown type or with a payload too short for its type), all in
   tiltlog.wire.records;
+* ``batch.truths`` — the TRUTH frames (a simulated board's, one per sample) as columns
+  (``Truths``), each placed in the stream by the samples and the events before it;
+  ``batch.in_order()`` gives them back as ``Truth`` records among the events;
 * ``batch.stats`` — a ``LinkStats`` snapshot of the running counters.
 
 A recorder's loop::
@@ -30,8 +33,9 @@ A recorder's loop::
 Framing (docs/protocol.md): find ``A5 5A`` with ``bytes.find``, wait for the whole frame
 (at most bp.MAX_FRAME bytes, so a corrupt LEN can never make us buffer more), check the CRC.
 On a CRC failure the search restarts at the byte after the rejected ``A5``, so a valid frame
-that begins inside a corrupt one is never skipped. Runs of SAMPLE frames take a fast path:
-header bytes checked with strided slices, one crc32 per frame, frames copied out in one slice.
+that begins inside a corrupt one is never skipped. Runs of SAMPLE frames, and runs of SAMPLE
+frames each followed by its TRUTH frame (a simulated board), take a fast path: header bytes
+checked with strided slices, one crc32 per frame, frames copied out in one slice.
 
 Text: bytes outside valid frames are split at ``\n`` (a trailing ``\r`` dropped). A partial
 line is ended by a valid frame, by a gap of ``line_timeout_ns`` between the ``now_ns`` of two
@@ -77,6 +81,7 @@ from tiltlog.wire import columns
 from tiltlog.wire.clock import DeviceClock
 from tiltlog.wire.columns import Samples
 from tiltlog.wire.records import (
+    NO_TRUTHS,
     Ack,
     Batch,
     Error,
@@ -89,6 +94,7 @@ from tiltlog.wire.records import (
     Status,
     TextLine,
     Truth,
+    Truths,
 )
 
 RESTART_SEQ_WINDOW = 1024  # a sequence "restarted near 0" after a reset whose HELLO was lost
@@ -104,6 +110,15 @@ _SEQ_MOD = bp.SEQ_MODULO
 # slices, cheap), CRCs _CRC_BLOCK at a time (so few are computed past a corrupt frame).
 _HEAD_BLOCK = 512
 _CRC_BLOCK = 24
+# A SAMPLE frame followed by a TRUTH frame: what a simulated board sends for every sample.
+_TFS = columns.TRUTH_FRAME_SIZE
+_PAIR = _SFS + _TFS
+_PAIR_HEAD = (
+    _SAMPLE_HEAD + bytes(_SFS - len(_SAMPLE_HEAD)) + bp.SYNC + bytes((bp.TRUTH_SIZE, bp.TRUTH))
+)
+_PAIR_HEAD_AT = (0, 1, 2, 3, _SFS, _SFS + 1, _SFS + 2, _SFS + 3)
+_TRUTH_HEAD = _PAIR_HEAD[_SFS:]
+_TRUTH_RUN = -1  # a scratch record: the TRUTH frames of a run of pairs (see _scan)
 # Bytes that never occur in REPL text (BS, TAB, CR, ESC and Ctrl-D do; \n is the separator).
 _NOT_TEXT = re.compile(rb"[\x00-\x03\x05-\x07\x0a-\x0c\x0e-\x1a\x1c-\x1f\x7f]")
 
@@ -224,6 +239,19 @@ class StreamDecoder:
             p = find(_SYNC, pos)
             if p < 0:
                 break
+            if buf.startswith(_SAMPLE_HEAD, p) and buf.startswith(_TRUTH_HEAD, p + _SFS):
+                # Fastest path: SAMPLE, TRUTH, SAMPLE, TRUTH… each whole and valid. The
+                # samples join the others; the truths are kept as one scratch record, placed
+                # by the samples before them.
+                q = _pair_run(buf, mv, p, n)
+                if q > p:
+                    self._text_before_frame(mv, mark, p)
+                    pairs = np.frombuffer(buf, np.uint8, q - p, p).reshape(-1, _PAIR)
+                    self._raw.append((len(out) // _SFS, _TRUTH_RUN, 0, pairs[:, _SFS:].tobytes()))
+                    out += pairs[:, :_SFS].tobytes()
+                    c.bytes_frames += q - p
+                    pos = mark = q
+                    continue
             if buf.startswith(_SAMPLE_HEAD, p):
                 # Fast path: a run of whole SAMPLE frames. The length of the run of SAMPLE
                 # headers comes from C-level strided slices; then one crc32 per frame.
@@ -331,6 +359,7 @@ class StreamDecoder:
         time_ns = np.empty(n, dtype=np.int64)
         boot = np.empty(n, dtype=np.int32)
         events: list[tuple[int, Record]] = []
+        truths: list[Truths] = []
         done = 0
         for index, ftype, fseq, payload in raw_events:
             if index > done:
@@ -338,16 +367,49 @@ class StreamDecoder:
                 done = index
             if ftype is None:
                 events.append((index, TextLine(payload)))
+            elif ftype == _TRUTH_RUN:
+                end = index + len(payload) // _TFS
+                truths.append(self._truth_run(payload, seq, t, index, end, time_ns, boot, events))
+                done = end
             else:
                 self._c.by_type[ftype] = self._c.by_type.get(ftype, 0) + 1
                 record = self._record(index, ftype, fseq, payload, events)
-                events.append((index, record))
+                if isinstance(record, Truth):
+                    truths.append(Truths.from_record(record, index, len(events)))
+                else:
+                    events.append((index, record))
         if n > done:
             self._clocked(seq, t, done, n, time_ns, boot, events)
         if n:
             self._c.by_type[bp.SAMPLE] = self._c.by_type.get(bp.SAMPLE, 0) + n
         samples = Samples.from_records(rec, time_ns, boot)
-        return Batch(samples, frames, tuple(events), self.stats)
+        found = Truths.concatenate(truths) if truths else NO_TRUTHS
+        return Batch(samples, frames, tuple(events), self.stats, found)
+
+    def _truth_run(self, frames, seq, t, a, b, time_ns, boot, events) -> Truths:
+        """The TRUTH frames of the pairs a..b (samples a..b-1 of the batch, each followed by its
+        truth): the samples are clocked, then each truth is what _record makes of it, in bulk.
+        Its device time is its sample's, moved by the short-way ticks difference (DeviceClock
+        .peek, with that sample the last clocked frame); its event place counts the resets the
+        clock found before it."""
+        before = len(events)
+        self._clocked(seq, t, a, b, time_ns, boot, events)
+        rec = columns.records(frames, columns.TRUTH_DTYPE)
+        period = self._clock.period
+        delta = (rec["t_us"].astype(np.int64) - t[a:b]) % period
+        delta[delta > period // 2] -= period
+        resets = [i for i, _ in events[before:]]
+        self._c.by_type[bp.TRUTH] = self._c.by_type.get(bp.TRUTH, 0) + (b - a)
+        return Truths.of(
+            np.arange(a + 1, b + 1),
+            before + np.searchsorted(np.array(resets, dtype=np.int64), np.arange(a + 1, b + 1)),
+            rec["seq"],
+            rec["t_us"],
+            time_ns[a:b] + delta * 1_000,
+            boot[a:b],
+            rec["angle_deg"],
+            rec["rate_dps"],
+        )
 
     def _record(self, index: int, ftype: int, seq: int, payload: bytes, events: list) -> Record:
         size = len(payload)
@@ -478,6 +540,32 @@ def _sample_run(buf: bytes | bytearray, mv: memoryview, p: int, n: int) -> tuple
     return end, False
 
 
+def _pair_run(buf: bytes | bytearray, mv: memoryview, p: int, n: int) -> int:
+    """End of the run of valid SAMPLE + TRUTH pairs from p (p itself if the first is not one).
+
+    As _sample_run, with a stride of one pair: the eight header bytes of both frames checked
+    with strided slices, then two crc32 per pair. A pair that fails ends the run; the frames
+    there are left to the other paths, which count the damage.
+    """
+    k = min((n - p) // _PAIR, _HEAD_BLOCK)
+    end = p + k * _PAIR
+    for offset in _PAIR_HEAD_AT:
+        column = buf[p + offset : end : _PAIR]
+        k = min(k, len(column) - len(column.lstrip(_PAIR_HEAD[offset : offset + 1])))
+    end = p + k * _PAIR
+    q = p
+    while q < end:
+        stop = min(q + _CRC_BLOCK * _PAIR, end)
+        samples = [crc32(mv[o : o + _SFS - 2]) for o in range(q + 2, stop, _PAIR)]
+        truths = [crc32(mv[o : o + _TFS - 2]) for o in range(q + _SFS + 2, stop, _PAIR)]
+        if samples.count(_RESIDUE) + truths.count(_RESIDUE) != 2 * len(samples):
+            for i, pair in enumerate(zip(samples, truths)):
+                if pair != (_RESIDUE, _RESIDUE):
+                    return q + i * _PAIR
+        q = stop
+    return end
+
+
 def decode_all(data: bytes | bytearray | memoryview) -> Batch:
     """Decode a whole capture at once (feed + finish), e.g. for tests and tools."""
     dec = StreamDecoder()
@@ -490,9 +578,13 @@ def merge_batches(batches: list[Batch]) -> Batch:
     """One batch from consecutive batches of one decoder (event indices shifted)."""
     events: list[tuple[int, Any]] = []
     offset = 0
+    index_offsets, event_offsets = [], []
     for batch in batches:
+        index_offsets.append(offset)
+        event_offsets.append(len(events))
         events.extend((index + offset, rec) for index, rec in batch.events)
         offset += len(batch.samples)
     samples = Samples.concatenate([b.samples for b in batches])
     frames = b"".join(b.frames for b in batches)
-    return Batch(samples, frames, tuple(events), batches[-1].stats)
+    truths = Truths.concatenate([b.truths for b in batches], index_offsets, event_offsets)
+    return Batch(samples, frames, tuple(events), batches[-1].stats, truths)

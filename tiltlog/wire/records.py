@@ -3,8 +3,10 @@ and the batch that carries them with the samples (tiltlog.wire.decoder makes the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import MappingProxyType
+
+import numpy as np
 
 from tiltlog.wire.columns import Samples
 
@@ -118,6 +120,85 @@ class LinkStats:
 
 
 @dataclass(frozen=True, slots=True)
+class Truths:
+    """A batch's TRUTH frames as columns, one row per frame, in stream order.
+
+    A simulated board sends one after every SAMPLE: as one Truth object each they cost the
+    recorder more than the sample itself, so the decoder hands them over in bulk. ``index`` and
+    ``event_pos`` place each one in the stream: ``index`` samples of the batch and
+    ``event_pos`` of its events came before it.
+    """
+
+    index: np.ndarray  # int64
+    event_pos: np.ndarray  # int64
+    seq: np.ndarray  # uint16: the seq of the SAMPLE it describes
+    t_us: np.ndarray  # uint32
+    device_time_ns: np.ndarray  # int64: that SAMPLE's
+    boot: np.ndarray  # int32
+    angle_deg: np.ndarray  # float64 (sent as float32)
+    rate_dps: np.ndarray  # float64 (sent as float32)
+
+    _DTYPES = (np.int64, np.int64, np.uint16, np.uint32, np.int64, np.int32, np.float64, np.float64)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    @classmethod
+    def of(cls, *columns) -> Truths:
+        """From the eight columns in field order (anything numpy takes)."""
+        return cls(*(np.asarray(c, dtype=d) for c, d in zip(columns, cls._DTYPES, strict=True)))
+
+    @classmethod
+    def from_record(cls, record: Truth, index: int = 0, event_pos: int = 0) -> Truths:
+        """One row: a Truth record, placed after ``index`` samples and ``event_pos`` events."""
+        return cls.of(
+            [index],
+            [event_pos],
+            [record.seq],
+            [record.t_us],
+            [record.device_time_ns],
+            [record.boot],
+            [record.angle_deg],
+            [record.rate_dps],
+        )
+
+    @classmethod
+    def empty(cls) -> Truths:
+        return cls.of(*([()] * 8))
+
+    @classmethod
+    def concatenate(cls, parts: list[Truths], index_offsets=None, event_offsets=None) -> Truths:
+        """Consecutive parts as one; the offsets (one per part) shift index and event_pos."""
+        if not parts:
+            return cls.empty()
+        names = [f.name for f in fields(cls)]
+        columns = [np.concatenate([getattr(p, name) for p in parts]) for name in names]
+        for k, offsets in ((0, index_offsets), (1, event_offsets)):
+            if offsets is not None:
+                columns[k] = columns[k] + np.repeat(
+                    np.asarray(offsets, dtype=np.int64), [len(p) for p in parts]
+                )
+        return cls.of(*columns)
+
+    def records(self) -> list[Truth]:
+        """One Truth record per row (for tests and tools; the recorder takes the columns)."""
+        return [
+            Truth(*row)
+            for row in zip(
+                self.seq.tolist(),
+                self.t_us.tolist(),
+                self.device_time_ns.tolist(),
+                self.boot.tolist(),
+                self.angle_deg.tolist(),
+                self.rate_dps.tolist(),
+            )
+        ]
+
+
+NO_TRUTHS = Truths.empty()  # (shared: numpy arrays of no rows)
+
+
+@dataclass(frozen=True, slots=True)
 class Batch:
     """What one feed() of the decoder found (see tiltlog.wire.decoder)."""
 
@@ -125,3 +206,18 @@ class Batch:
     frames: bytes  # those frames themselves, len(samples) * bp.SAMPLE_FRAME_SIZE bytes
     events: tuple[tuple[int, Record], ...]  # (samples before it in this batch, record)
     stats: LinkStats
+    truths: Truths = NO_TRUTHS  # the TRUTH frames, apart from events (Truths says why)
+
+    def in_order(self) -> list[tuple[int, Record]]:
+        """events with the TRUTH frames among them as Truth records, in stream order."""
+        if not len(self.truths):
+            return list(self.events)
+        merged: list[tuple[int, Record]] = []
+        done = 0  # events placed so far
+        places = zip(self.truths.index.tolist(), self.truths.event_pos.tolist())
+        for (index, pos), record in zip(places, self.truths.records(), strict=True):
+            merged.extend(self.events[done:pos])
+            done = max(done, pos)
+            merged.append((index, record))
+        merged.extend(self.events[done:])
+        return merged

@@ -75,8 +75,10 @@ def sample_intervals_s(device_time_ns: np.ndarray, *, previous_ns: int | None = 
     t = np.asarray(device_time_ns, dtype=np.int64)
     if len(t) == 0:
         return np.zeros(0)
-    steps = np.diff(t, prepend=t[0] if previous_ns is None else previous_ns)
-    steps[1:] = np.maximum(steps[1:], MIN_INTERVAL_NS)
+    steps = np.empty_like(t)  # np.diff(t, prepend=…), without its concatenation per call
+    steps[0] = 0 if previous_ns is None else int(t[0]) - previous_ns
+    np.subtract(t[1:], t[:-1], out=steps[1:])
+    np.maximum(steps[1:], MIN_INTERVAL_NS, out=steps[1:])
     if previous_ns is not None:
         steps[0] = max(int(steps[0]), MIN_INTERVAL_NS)
     return steps / 1e9  # correctly rounded, as Samples.time_s

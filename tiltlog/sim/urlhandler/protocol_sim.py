@@ -10,6 +10,11 @@ the posix port does when a USB device goes away.
 
 Beyond a real port it exposes ``device`` (the SimulatedDevice), ``scenario``,
 ``scenario_duration_s`` (when the recorder may stop) and ``fault_counts``.
+
+With ``ahead`` set before it is opened (tiltlog.recording.ports.open_port(ahead=True), what
+`tiltlog simulate` uses), the board runs in a process of its own, ahead of the reads
+(tiltlog.sim.ahead): the same bytes in the same batches for the recorder's reads, made while
+it records. ``device`` is then that process's pipe, and ``fault_counts`` is not known here.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ from __future__ import annotations
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException, to_bytes
 
 from tiltlog.errors import TiltlogError
-from tiltlog.sim.device import SimulatedDevice
+from tiltlog.sim.ahead import AheadDevice
+from tiltlog.sim.device import SimulatedDevice, played_scenario
 from tiltlog.sim.faults import FaultCounts
 from tiltlog.sim.scenarios import Scenario
 from tiltlog.sim.url import SimOptions, parse_sim_url
@@ -35,8 +41,10 @@ class Serial(SerialBase):
     """The simulated board as a pyserial port."""
 
     def __init__(self, *args, **kwargs) -> None:
-        self.device: SimulatedDevice | None = None
+        self.device: SimulatedDevice | AheadDevice | None = None
         self.options: SimOptions | None = None
+        self.ahead = False  # run the board in a process of its own (set before open())
+        self._scenario: Scenario | None = None
         super().__init__(*args, **kwargs)
 
     def open(self) -> None:
@@ -46,7 +54,12 @@ class Serial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         self.options = self.from_url(self.port)
         try:
-            self.device = SimulatedDevice(self.options)
+            if self.ahead:
+                self._scenario = played_scenario(self.options)
+                self.device = AheadDevice(self.port, timeout=self._timeout)
+            else:
+                self.device = SimulatedDevice(self.options)
+                self._scenario = self.device.scenario
         except (TiltlogError, ValueError) as err:
             raise SerialException(_clause(err)) from err
         self._reconfigure_port()
@@ -69,22 +82,27 @@ class Serial(SerialBase):
 
     # -- what a recorder may ask beyond a real port ------------------------------------------
 
-    def _dev(self) -> SimulatedDevice:
+    def _dev(self) -> SimulatedDevice | AheadDevice:
         if not self.is_open or self.device is None:
             raise PortNotOpenError()
         return self.device
 
     @property
     def scenario(self) -> Scenario:
-        return self._dev().scenario
+        self._dev()
+        return self._scenario
 
     @property
     def scenario_duration_s(self) -> float:
-        return self._dev().scenario_duration_s
+        self._dev()
+        return self._scenario.duration_s
 
     @property
     def fault_counts(self) -> FaultCounts:
-        return self._dev().fault_counts
+        device = self._dev()
+        if isinstance(device, AheadDevice):
+            raise AttributeError("a board running ahead in its own process keeps its counts")
+        return device.fault_counts
 
     # -- the port ----------------------------------------------------------------------------
 
@@ -102,7 +120,10 @@ class Serial(SerialBase):
         self._dev()
 
     def reset_input_buffer(self) -> None:
-        self._dev().reset_input_buffer()
+        device = self._dev()
+        if isinstance(device, AheadDevice):
+            raise SerialException("a board running ahead cannot drop its input buffer")
+        device.reset_input_buffer()
 
     def reset_output_buffer(self) -> None:
         self._dev()  # writes reach the board at once: there is nothing queued to drop
