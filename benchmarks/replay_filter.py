@@ -1,16 +1,32 @@
-"""Kalman replay speed: ns per sample-configuration, fast paths against a pure-Python loop.
+"""Kalman sweep kernel speed: ns per sample-configuration against a plain numba loop, the floor.
 
-Run: .venv/bin/python benchmarks/replay_filter.py [--samples N] [--repeats R]
+Run: .venv/bin/python benchmarks/replay_filter.py [--samples N] [--configs C] [--repeats R]
 
-The workload is the study's long experiment (2 min at 100 Hz, jittery device dt), replayed with
-1 and with 100 configurations. Every path runs the same model in the same process: the numba
-loop, the numpy fallback (vectorised over configurations), and kalman_reference, the plain
-scalar Python loop, as the baseline. "f64" writes the wrapped float64 angle (the default),
-"out=" the same into a reused buffer, "unwrap" the continuous angle, "f32 unwrap" the float32
-filter (the board's arithmetic, tiltlog.kalman) with its continuous angle in float64. The fast
-paths are timed as best of R after a warm-up (so numba's compile or cache load is reported
-apart), the full call including the output array.
-Target: ≤ 2 ns per sample-configuration at 100 configurations.
+The workload is the study's long experiment (2 min at 100 Hz, jittery device dt, a ±30° tilt),
+swept over 100 configurations. The floor is the plainest compiled form of the filter: the
+library's equations alone, configurations innermost, writing the state as the float64 output;
+on this tilt the innovation wrap and the folds never change a value, so it computes the same
+bits as tiltlog.kalman (checked before timing), with no instruction spent on them. Every pair
+below runs baseline and subject interleaved in this one process, the same number of repeats,
+after a warm-up (numba's compile or cache load is reported apart): minimum and median, and the
+ratio of each. "out=" writes into a reused buffer, "default" allocates the output each call;
+"2 threads" is wall time with the configurations split over both cores; "bias_out=" also keeps
+the bias series (keep_bias) in a reused buffer, as a replay writing series would.
+
+Target (issue 13): on one thread, at least as fast as the plain loop (≤ 1.7 ns per
+sample-configuration at 100 configurations, float64 wrapped output); over both cores ≤ 1.0 ns
+wall when the work is large; the default call not paying for what it could reuse.
+
+--layouts: the replay keeps each block's angles as rows (configuration, sample), C-contiguous,
+and has the kernel write them through out=rows.T (configuration-major); timed against
+sample-major out= (the kernel's own layout) and against sample-major out= plus numpy's
+transposing copy into the rows (what the replay paid before), at 34, 64 and 100 configurations
+over --layout-samples samples (default 360,000), one thread.
+
+--one: one configuration over --one-samples samples (default 3.6 M, an hour at 1 kHz; as
+board_replica and `tiltlog replay FILE --q 0.001` run it), the kernel against the loop it ran
+before the fast-row rewrite (configurations innermost, exact, state in arrays: _previous),
+which gives the same bits (checked).
 """
 
 from __future__ import annotations
@@ -19,8 +35,16 @@ import argparse
 import time
 
 import numpy as np
+from harness import compare, print_comparison
 
-from tiltlog.kalman import KalmanConfig, kalman_filter, kalman_reference, numba_available
+from tiltlog.kalman import (
+    PARALLEL_WORK,
+    KalmanConfig,
+    kalman_filter,
+    kalman_reference,
+    numba_available,
+    usable_cores,
+)
 
 
 def recording(n: int, seed: int = 0):
@@ -52,47 +76,211 @@ def python_loop_seconds(acc, rate, dt, configs, precision="float64") -> float:
     return time.perf_counter() - start
 
 
+def _plain(acc, rate, dt, q_angle, q_bias, r_measure, out):
+    """The floor: the library's lines (no wrap, no fold), configurations innermost."""
+    n_cfg = q_angle.shape[0]
+    angle = np.full(n_cfg, acc[0])
+    bias = np.zeros(n_cfg)
+    p00, p01, p10, p11 = np.zeros(n_cfg), np.zeros(n_cfg), np.zeros(n_cfg), np.zeros(n_cfg)
+    out[0, :] = angle
+    for i in range(1, acc.shape[0]):
+        new_angle, new_rate, step = acc[i], rate[i], dt[i]
+        for c in range(n_cfg):
+            b = bias[c]
+            a = angle[c] + step * (new_rate - b)
+            q00, q01, q10, q11 = p00[c], p01[c], p10[c], p11[c]
+            q00 += step * (step * q11 - q01 - q10 + q_angle[c])
+            q01 -= step * q11
+            q10 -= step * q11
+            q11 += q_bias[c] * step
+            s = q00 + r_measure[c]
+            k0 = q00 / s
+            k1 = q10 / s
+            y = new_angle - a
+            a += k0 * y
+            b += k1 * y
+            p00[c] = q00 - k0 * q00
+            p01[c] = q01 - k0 * q01
+            p10[c] = q10 - k1 * q00
+            p11[c] = q11 - k1 * q01
+            angle[c] = a
+            bias[c] = b
+            out[i, c] = a
+
+
+def _previous(acc, rate, dt, q_angle, q_bias, r_measure, half, full, out, wrap, fold):
+    """The kernel's loop before the fast rows (wrapped output, float64): every step exact, the
+    wrap and the folds as selects, the state in arrays, configurations innermost."""
+    n_cfg = q_angle.shape[0]
+    zero = full - full
+    per_turn = (full / full) / full
+    angle = np.full(n_cfg, acc[0])
+    bias = np.zeros(n_cfg)
+    p00, p01, p10, p11 = np.zeros(n_cfg), np.zeros(n_cfg), np.zeros(n_cfg), np.zeros(n_cfg)
+    for c in range(n_cfg):
+        out[0, c] = fold(angle[c])
+    for i in range(1, acc.shape[0]):
+        new_angle, new_rate, step = acc[i], rate[i], dt[i]
+        for c in range(n_cfg):
+            b = bias[c]
+            a = angle[c] + step * (new_rate - b)
+            q00, q01, q10, q11 = p00[c], p01[c], p10[c], p11[c]
+            q00 += step * (step * q11 - q01 - q10 + q_angle[c])
+            q01 -= step * q11
+            q10 -= step * q11
+            q11 += q_bias[c] * step
+            s = q00 + r_measure[c]
+            k0 = q00 / s
+            k1 = q10 / s
+            y = wrap(new_angle - a, half, full, zero, per_turn)
+            a += k0 * y
+            a = a - full if a >= half else (a + full if a < -half else a)
+            b += k1 * y
+            p00[c] = q00 - k0 * q00
+            p01[c] = q01 - k0 * q01
+            p10[c] = q10 - k1 * q00
+            p11[c] = q11 - k1 * q01
+            angle[c] = a
+            bias[c] = b
+            out[i, c] = fold(a)
+
+
+def previous_loop(configs):
+    """The loop before the rewrite as a call like the kernel's: previous(acc, rate, dt, out)."""
+    import numba
+
+    from tiltlog import kalman
+
+    inline = numba.njit(inline="always", error_model="numpy")
+    wrap, fold = inline(kalman._short_way_round), inline(kalman._fold_turn)
+    compiled = numba.njit(error_model="numpy")(_previous)
+    columns = [np.array([getattr(c, name) for c in configs]) for name in
+               ("q_angle", "q_bias", "r_measure")]  # fmt: skip
+    return lambda acc, rate, dt, out: compiled(acc, rate, dt, *columns, 180.0, 360.0, out,
+                                               wrap, fold)  # fmt: skip
+
+
+def layouts(samples: int, repeats: int) -> None:
+    """Configuration-major out= against sample-major out=, and against sample-major out= plus
+    numpy's transposing copy into the rows."""
+    acc, rate, dt = recording(samples)
+    print(f"layouts: {samples} samples, 1 thread, {repeats} repeats each, interleaved\n")
+    for count in (100, 64, 34):
+        configs = sweep_configs(count)
+        sample_major, rows = np.empty((samples, count)), np.empty((count, samples))
+
+        def by_samples(configs=configs, sample_major=sample_major):
+            return kalman_filter(acc, rate, dt, configs, backend="numba", out=sample_major,
+                                 threads=1)  # fmt: skip
+
+        def by_samples_copied(rows=rows, sample_major=sample_major):
+            rows[:] = by_samples().angle
+
+        def by_configs(configs=configs, rows=rows):
+            return kalman_filter(acc, rate, dt, configs, backend="numba", out=rows.T, threads=1)
+
+        if not np.array_equal(by_configs().angle, by_samples().angle):
+            raise SystemExit("The two layouts give different angles.")
+        bases = (("sample-major out=", by_samples),
+                 ("sample-major out= + transposing copy", by_samples_copied))  # fmt: skip
+        for base_name, base in bases:
+            result = compare(f"{count} configs, {base_name}", base,
+                             f"{count} configs, config-major out=rows.T", by_configs,
+                             repeats=repeats)  # fmt: skip
+            print_comparison(result, unit_count=samples * count, unit="sample-config")
+            print()
+
+
+def one_configuration(samples: int, repeats: int) -> None:
+    """One configuration: the kernel against the loop before the rewrite."""
+    acc, rate, dt = recording(samples)
+    configs = [KalmanConfig()]
+    previous = previous_loop(configs)
+    before, buffer = np.empty((samples, 1)), np.empty((samples, 1))
+    previous(acc, rate, dt, before)
+    run = kalman_filter(acc, rate, dt, configs, backend="numba", out=buffer)
+    if not np.array_equal(run.angle, before.T):
+        raise SystemExit("The kernel and the previous loop differ on one configuration.")
+    print(f"one configuration: {samples} samples, {repeats} repeats each, interleaved\n")
+    result = compare("previous loop, out=", lambda: previous(acc, rate, dt, before),
+                     "kernel, out=", lambda: kalman_filter(acc, rate, dt, configs,
+                                                           backend="numba", out=buffer),
+                     repeats=repeats)  # fmt: skip
+    print_comparison(result, unit_count=samples, unit="sample")
+    print()
+
+
+def plain_loop(configs):
+    """The floor as a call like the kernel's: plain(acc, rate, dt, out)."""
+    import numba
+
+    compiled = numba.njit(cache=True, error_model="numpy")(_plain)
+    columns = [np.array([getattr(c, name) for c in configs]) for name in
+               ("q_angle", "q_bias", "r_measure")]  # fmt: skip
+    return lambda acc, rate, dt, out: compiled(acc, rate, dt, *columns, out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=12_000)
-    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--configs", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=21)
+    parser.add_argument("--layouts", action="store_true", help="only the output layouts")
+    parser.add_argument("--layout-samples", type=int, default=360_000)
+    parser.add_argument("--one", action="store_true", help="only one configuration")
+    parser.add_argument("--one-samples", type=int, default=3_600_000)
     args = parser.parse_args()
-    acc, rate, dt = recording(args.samples)
-    n = args.samples
-    backends = ["numba", "numpy"] if numba_available() else ["numpy"]
-    acc_list, rate_list, dt_list = acc.tolist(), rate.tolist(), dt.tolist()
+    if not numba_available():
+        raise SystemExit("numba is not installed: the kernel and its floor are numba loops.")
+    if args.layouts or args.one:
+        if args.layouts:
+            layouts(args.layout_samples, args.repeats)
+        if args.one:
+            one_configuration(args.one_samples, args.repeats)
+        return
+    n, count = args.samples, args.configs
+    acc, rate, dt = recording(n)
+    configs = sweep_configs(count)
+    elements = n * count
 
     start = time.perf_counter()
-    kalman_filter(acc[:8], rate[:8], dt[:8], sweep_configs(2))
-    print(f"numba available: {numba_available()}; first call (compile or cache load) "
-          f"{time.perf_counter() - start:.2f} s")  # fmt: skip
-    print(f"{n} samples per configuration, best of {args.repeats}\n")
-    print(f"{'configs':>7} {'path':<16} {'ns/sample-config':>17} {'vs pure Python':>15}")
-    # (label, backend, precision, unwrap_output, reuse an output buffer)
-    paths = [
-        ("numba f64", "numba", "float64", False, False),
-        ("numba f64 out=", "numba", "float64", False, True),
-        ("numba f64 unwrap", "numba", "float64", True, False),
-        ("numba f32 unwrap", "numba", "float32", True, False),
-        ("numpy f64", "numpy", "float64", False, False),
-        ("numpy f32 unwrap", "numpy", "float32", True, False),
-    ]
-    for count in (1, 100):
-        configs = sweep_configs(count)
-        elements = n * count
-        baseline = python_loop_seconds(acc_list, rate_list, dt_list, configs) / elements * 1e9
-        print(f"{count:>7} {'pure Python':<16} {baseline:>17.1f} {'1.0x':>15}")
-        for label, backend, precision, unwrap, reuse in paths:
-            if backend not in backends:
-                continue
-            buffer = np.empty((n, count)) if reuse else None  # every output is float64
+    for unwrap in (False, True):
+        kalman_filter(acc[:8], rate[:8], dt[:8], sweep_configs(2), backend="numba",
+                      unwrap_output=unwrap)  # fmt: skip
+    plain = plain_loop(configs)
+    floor_buffer, kernel_buffer = np.empty((n, count)), np.empty((n, count))
+    bias_buffer = np.empty((n, count))  # keep_bias into a reused buffer: the stores alone
+    plain(acc, rate, dt, floor_buffer)
+    print(f"first calls (compile or cache load) {time.perf_counter() - start:.2f} s; "
+          f"{usable_cores()} usable cores; threads by default from {PARALLEL_WORK:,} "
+          f"sample-configurations")  # fmt: skip
+    same = kalman_filter(acc, rate, dt, configs, backend="numba", out=kernel_buffer)
+    if not np.array_equal(same.angle, floor_buffer.T):
+        raise SystemExit("The plain loop and the kernel differ on this workload: no floor.")
+    print(f"{n} samples x {count} configurations, {args.repeats} repeats each, interleaved\n")
 
-            def run(b=backend, p=precision, u=unwrap, c=configs, o=buffer):
-                kalman_filter(acc, rate, dt, c, backend=b, precision=p, unwrap_output=u, out=o)
+    def floor():
+        plain(acc, rate, dt, floor_buffer)
 
-            seconds = best_seconds(run, args.repeats if backend == "numba" else 2)
-            ns = seconds / elements * 1e9
-            print(f"{count:>7} {label:<16} {ns:>17.2f} {baseline / ns:>14.0f}x")
+    def kernel(threads, reuse, **options):
+        buffer = kernel_buffer if reuse else None
+        return lambda: kalman_filter(acc, rate, dt, configs, backend="numba", out=buffer,
+                                     threads=threads, **options)  # fmt: skip
+
+    pairs = [
+        ("plain loop, 1 thread, out=", floor, "kernel, 1 thread, out=", kernel(1, True)),
+        ("plain loop, 1 thread, out=", floor, "kernel, 1 thread, default", kernel(1, False)),
+        ("plain loop, 1 thread, out=", floor, "kernel, 2 threads, out=", kernel(2, True)),
+        ("plain loop, 1 thread, out=", floor, "kernel, 2 threads, default", kernel(2, False)),
+        ("kernel, 1 thread, out=", kernel(1, True), "kernel, 1 thread, bias_out=",
+         kernel(1, True, bias_out=bias_buffer)),
+        ("kernel, 1 thread, out=", kernel(1, True), "kernel, 1 thread, unwrap",
+         kernel(1, True, unwrap_output=True)),
+    ]  # fmt: skip
+    for base_name, base, subject_name, subject in pairs:
+        result = compare(base_name, base, subject_name, subject, repeats=args.repeats)
+        print_comparison(result, unit_count=elements, unit="sample-config")
+        print()
 
 
 if __name__ == "__main__":

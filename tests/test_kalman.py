@@ -253,7 +253,7 @@ def test_output_buffer_is_written_in_place_and_checked():
     run = kalman_filter(acc, rate, dt, configs, out=buffer)
     assert np.shares_memory(run.angle, buffer) and not np.isnan(buffer).any()
     np.testing.assert_array_equal(run.angle, kalman_filter(acc, rate, dt, configs).angle)
-    with pytest.raises(ConfigError, match="C-contiguous float64"):
+    with pytest.raises(ConfigError, match="buffer must be a writeable float64 array"):
         kalman_filter(acc, rate, dt, configs, out=np.empty((2, 400)))
 
 

@@ -64,13 +64,20 @@ inputs from raw counts; of these only the accelerometer angle is not the board's
 A sweep runs many configurations in ONE pass: the sample loop is outside, the configurations are
 the inner loop (contiguous, so it vectorises). numba is used when installed (imported lazily so
 ``import tiltlog.kalman`` stays cheap); otherwise a numpy path vectorised over configurations
-gives the same numbers, only slower.
+gives the same numbers, only slower. The compiled loop runs each sample first without the wrap
+lines and the folds, which change nothing while every value is within half a turn, and runs it
+again exactly when one is not (_sweep_row); it splits large sweeps over the cores by blocks of
+configurations (``threads``). Neither changes a bit: tests/test_kalman_threads.py. One
+configuration runs a loop of its own (_make_single_loop): the exact step with the state in
+registers, as fast as the loop before the fast rows (benchmarks/replay_filter.py --one).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -86,6 +93,11 @@ Backend = Literal["auto", "numba", "numpy", "python"]
 # numba: loading its cached machine code costs ~0.15 s a variant (~0.7 s for a replay), more
 # than the Python loop takes for a few minutes of 100 Hz data (~0.6 µs a sample).
 SMALL_WORK = 100_000
+# From this many sample-configurations a sweep (numba) runs on every usable core by default:
+# ~5 ms of work on one core, against ~0.1 ms to start a thread and the tiles' copy (~10 %).
+# Not a measured crossing: benchmarks/replay_filter.py --samples N compares 1 and 2 threads,
+# which needs a second core that is free.
+PARALLEL_WORK = 2_000_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -135,7 +147,7 @@ class KalmanResult:
     # degrees, float64: wrapped into [-180, 180), or continuous when unwrapped was asked (the
     # board's own float32 values are board_replica's)
     angle: np.ndarray
-    bias: np.ndarray | None  # °/s per sample, when keep_history (in the state's precision)
+    bias: np.ndarray | None  # °/s per sample, when keep_history or keep_bias (state's precision)
     gain: np.ndarray | None  # K0 per sample (0 at sample 0), when keep_history
     final_bias: np.ndarray  # (n_configs,) °/s: the bias estimate after the last sample
     final_p00: np.ndarray  # (n_configs,) angle variance after the last sample
@@ -156,18 +168,35 @@ def kalman_filter(
     keep_history: bool = False,
     backend: Backend = "auto",
     out: np.ndarray | None = None,
+    keep_bias: bool = False,
+    bias_out: np.ndarray | None = None,
+    threads: int | None = None,
 ) -> KalmanResult:
     """Run one configuration, or sweep many in one pass, over the same samples.
 
-    ``out`` is an optional C-contiguous float64 (n_samples, n_configs) buffer to write the
-    angles into, for repeated sweeps over one recording; the result's ``angle`` is then a view
-    of it. Writing a fresh output costs about as much as the filter itself on a slow-memory
-    machine.
+    ``keep_history`` keeps the bias and the gain K0 at every sample (KalmanResult.bias, .gain);
+    ``keep_bias`` the bias alone, which is all a replay writes: each series kept is one more
+    store per sample-configuration and one more (n_samples, n_configs) array to fill.
+
+    ``out`` (float64, or the state's precision for board_replica) and ``bias_out`` (the state's
+    precision) are optional (n_samples, n_configs) buffers to write the angles and the bias
+    into, for repeated sweeps over one recording; the result's ``angle`` and ``bias`` are then
+    views of them (``bias_out`` implies ``keep_bias``). Either C-contiguous, or (both alike)
+    configuration-major, ``rows.T[lo:hi]`` of C-contiguous (n_configs, N) rows: the span
+    [lo, hi) of every row is filled through a small sample-major tile copied out a
+    configuration at a time, and ``angle`` is then ``rows[:, lo:hi]`` itself. A fresh output
+    costs its page faults, about as much again as the filter, unless the allocator reuses
+    freed memory (it does below 32 MB); a buffer that is reused does not.
+
+    ``threads`` (numba backend): how many threads share the configurations, each its own
+    blocks of them; None (the default) uses every usable core once n_samples × n_configs
+    reaches PARALLEL_WORK, else one. The numbers are the same for any count.
     """
     output = _UNWRAPPED if unwrap_output else _WRAPPED
     return _run(acc_angle, gyro_rate, dt, configs, precision=precision, output=output,
-                wrap_innovation=wrap_innovation, keep_history=keep_history, backend=backend,
-                out=out)  # fmt: skip
+                wrap_innovation=wrap_innovation, keep_bias=keep_history or keep_bias or
+                bias_out is not None, keep_gain=keep_history, backend=backend, out=out,
+                bias_out=bias_out, threads=threads)  # fmt: skip
 
 
 def board_replica(
@@ -192,7 +221,8 @@ def board_replica(
     is kalman_filter's (every backend gives the same bits).
     """
     result = _run(acc_angle, gyro_rate, dt, (config,), precision=precision, output=_STATE,
-                  wrap_innovation=True, keep_history=False, backend=backend, out=None)  # fmt: skip
+                  wrap_innovation=True, keep_bias=False, keep_gain=False, backend=backend,
+                  out=None, bias_out=None, threads=1)  # fmt: skip
     return result.angle[0].astype(np.float32)
 
 
@@ -202,7 +232,7 @@ _WRAPPED, _UNWRAPPED, _STATE = 0, 1, 2
 
 
 def _run(acc_angle, gyro_rate, dt, configs, *, precision, output, wrap_innovation,
-         keep_history, backend, out) -> KalmanResult:  # fmt: skip
+         keep_bias, keep_gain, backend, out, bias_out, threads) -> KalmanResult:  # fmt: skip
     """kalman_filter and board_replica: checks, buffers, the loop, the result."""
     configs = (configs,) if isinstance(configs, KalmanConfig) else tuple(configs)
     if not configs:
@@ -212,23 +242,29 @@ def _run(acc_angle, gyro_rate, dt, configs, *, precision, output, wrap_innovatio
     dtype = np.float32 if precision == "float32" else np.float64
     acc, rate, steps = filter_inputs(acc_angle, gyro_rate, dt, dtype)
     n, n_cfg = acc.shape[0], len(configs)
+    n_threads = _thread_count(threads, n * n_cfg, n_cfg)
 
     q_angle = np.array([c.q_angle for c in configs], dtype=dtype)
     q_bias = np.array([c.q_bias for c in configs], dtype=dtype)
     r_measure = np.array([c.r_measure for c in configs], dtype=dtype)
     state = _initial_state(acc[0], n_cfg, dtype)
     shift = np.zeros(n_cfg)  # degrees the state fold took away (360 a turn), for unwrapping
-    out_angle = _output_buffer(out, (n, n_cfg), dtype if output == _STATE else np.float64)
-    history_rows = n if keep_history else 0
-    out_bias = np.zeros((history_rows, n_cfg), dtype=dtype)
-    out_gain = np.zeros((history_rows, n_cfg), dtype=dtype)
+    angle_dtype = dtype if output == _STATE else np.float64
+    config_major = _config_major(out, (n, n_cfg), angle_dtype)
+    if out is None and bias_out is not None:
+        config_major = _config_major(bias_out, (n, n_cfg), dtype, "bias ")
+    out_angle = _output_buffer(out, (n, n_cfg), angle_dtype, config_major)
+    out_bias = _output_buffer(bias_out, (n if keep_bias else 0, n_cfg), dtype, config_major,
+                              "bias ")  # fmt: skip
+    out_gain = _output_buffer(None, (n if keep_gain else 0, n_cfg), dtype, config_major)
     # half = +inf turns the innovation wrap and the state fold off without a branch (see
-    # _make_kalman_loop).
+    # _sweep_row).
     half = dtype(180.0) if wrap_innovation else dtype(np.inf)
     full = dtype(360.0)
 
-    loop, used = _select_loop(backend, output=output, keep_history=keep_history,
-                              work=n * n_cfg)  # fmt: skip
+    loop, used = _select_loop(backend, output=output, keep_bias=keep_bias, keep_gain=keep_gain,
+                              work=n * n_cfg, threads=n_threads, n_cfg=n_cfg,
+                              config_major=config_major)  # fmt: skip
     loop(acc, rate, steps, q_angle, q_bias, r_measure, half, full,
          out_angle, out_bias, out_gain, shift, *state)  # fmt: skip
     if used in ("numpy", "python") and output == _WRAPPED:
@@ -237,8 +273,8 @@ def _run(acc_angle, gyro_rate, dt, configs, *, precision, output, wrap_innovatio
     return KalmanResult(
         configs=configs,
         angle=angle,
-        bias=out_bias.T if keep_history else None,
-        gain=out_gain.T if keep_history else None,
+        bias=out_bias.T if keep_bias else None,
+        gain=out_gain.T if keep_gain else None,
         final_bias=state[1].astype(np.float64),
         final_p00=state[2].astype(np.float64),
         precision=precision,
@@ -375,15 +411,81 @@ def time_steps(dt: np.ndarray | float, n: int, dtype: type = np.float64) -> np.n
     return steps
 
 
-def _output_buffer(out: np.ndarray | None, shape: tuple[int, int], dtype: type) -> np.ndarray:
+def _config_major(
+    out: np.ndarray | None, shape: tuple[int, int], dtype: type, what: str = ""
+) -> bool:
+    """Whether an output buffer is configuration-major: each configuration's samples side by
+    side (strides (itemsize, ≥ n·itemsize)), as ``rows[:, lo:hi].T`` of C-contiguous
+    (configurations, samples) rows; a C-contiguous buffer (and None) is not. Raises the
+    buffer's ConfigError when it is neither."""
     if out is None:
+        return False
+    _output_buffer(out, shape, dtype, None, what)
+    return not out.flags.c_contiguous
+
+
+def _output_buffer(
+    out: np.ndarray | None,
+    shape: tuple[int, int],
+    dtype: type,
+    config_major: bool | None,
+    what: str = "",
+) -> np.ndarray:
+    """out checked (C-contiguous, or configuration-major: each configuration's samples
+    contiguous), or a fresh buffer; ``config_major`` (None: either) is the layout the other
+    buffers of the call have, and a fresh one gets."""
+    if out is None:
+        if config_major:
+            return np.empty(shape[::-1], dtype=dtype).T
         return np.empty(shape, dtype=dtype)
-    if out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous:
+    item = np.dtype(dtype).itemsize
+    columns = (
+        isinstance(out, np.ndarray)
+        and out.ndim == 2
+        and out.strides[0] == item
+        and out.strides[1] % item == 0
+        and (out.shape[1] <= 1 or out.strides[1] >= max(1, out.shape[0]) * item)
+    )
+    if (
+        not isinstance(out, np.ndarray)
+        or out.shape != shape
+        or out.dtype != dtype
+        or not (out.flags.c_contiguous or columns)
+        or (config_major is not None and config_major == out.flags.c_contiguous)
+        or not out.flags.writeable
+    ):
         raise ConfigError(
-            f"The output buffer must be a C-contiguous {np.dtype(dtype).name} array of shape "
-            f"{shape} (samples, configurations), not {out.dtype} {out.shape}."
+            f"The {what}output buffer must be a writeable {np.dtype(dtype).name} array of "
+            f"shape {shape} (samples, configurations), C-contiguous or configuration-major "
+            f"(rows[:, lo:hi].T of C-contiguous (configurations, samples) rows), out and "
+            f"bias_out alike, not {getattr(out, 'dtype', type(out).__name__)} "
+            f"{np.shape(out)}{_layout(out)}."
         )
     return out
+
+
+def _layout(out) -> str:
+    if not isinstance(out, np.ndarray):
+        return ""
+    if out.flags.c_contiguous:
+        return " C-contiguous"
+    return f" with strides {out.strides}"
+
+
+def _flat(buffer: np.ndarray, config_major: bool) -> tuple[np.ndarray, int]:
+    """A 1-D view of an output buffer's memory from its first element, and the step between
+    its rows: element (i, c) is flat[i * width + c], or (configuration-major) flat[c * width
+    + i]."""
+    n, n_cfg = buffer.shape
+    if not config_major:
+        return buffer.reshape(-1), n_cfg
+    if buffer.size == 0:
+        return np.empty(0, dtype=buffer.dtype), n
+    width = buffer.strides[1] // buffer.itemsize if n_cfg > 1 else n
+    flat = np.lib.stride_tricks.as_strided(
+        buffer, shape=((n_cfg - 1) * width + n,), strides=(buffer.itemsize,)
+    )
+    return flat, width
 
 
 def _initial_state(first_angle, n_cfg: int, dtype: type) -> list:
@@ -418,78 +520,316 @@ def _short_way_round(y, half, full, zero, per_turn):
     return r - half if (y >= half or y < -half) else y
 
 
-# What the compiled loop calls: _fold_turn and _short_way_round, replaced by their numba
-# versions (inlined) before the loop is first compiled. They are globals, not closure variables,
-# because numba caches a function that calls global dispatchers, but not one that captures them.
+# What the compiled loops call: _fold_turn, _short_way_round, _sweep_row, _copy_row and
+# _copy_column, replaced by their numba versions (inlined) before a loop is first compiled. They are
+# globals, not closure variables, because numba caches a function that calls global
+# dispatchers, but not one that captures them.
 _inline_fold = None
 _inline_wrap = None
+_inline_row = None
+_inline_copy = None
+_inline_column = None
 
 
-def _make_kalman_loop(output: int, keep_history: bool):
-    """The scalar loops, samples outside and configurations inside, for numba to compile.
+def _sweep_row(i, acc, rate, dt, params, half, full, zero, per_turn, bound,
+               out_flat, bias_flat, gain_flat, base, shift, src, dst,
+               output, keep_bias, keep_gain, exact):  # fmt: skip
+    """Sample i for one block of configurations: the state src (angle, bias, P00, P01, P10,
+    P11) stepped into dst, the outputs written from index base of the flat outputs on. Returns
+    whether any configuration needed the innovation wrap, the state fold or the output fold.
 
-    The output kind and the flag are closure constants, so numba compiles (and caches) one lean
-    variant for each: a store a variant does not need costs up to 30 %, and a run-time branch
-    around it stops the configuration loop from vectorising at all.
+    ``exact`` (a constant once inlined) selects one of two compiled versions of the loop. The
+    exact one is the model line for line. The fast one leaves out the innovation wrap, the
+    state fold and the output fold, which together are ~45 % of the loop's instructions and
+    change a value only when it is out of [-180, 180): the innovation y, the angle before the
+    fold, or (wrapped output) the angle written. It does check for that, conservatively (a value
+    at exactly -180 counts too), and when the check fires, the caller runs the row again with
+    the exact version from the untouched src: so every row is the exact row's, bit for bit.
     """
-    wrap_output = output == _WRAPPED
-    unwrap_output = output == _UNWRAPPED
-
-    def loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
-             out_angle, out_bias, out_gain, shift, angle, bias, p00, p01, p10, p11):  # fmt: skip
-        n_cfg = q_angle.shape[0]
-        zero = full - full  # constants in the state's precision (half may be +inf)
-        per_turn = (full / full) / full  # 1/360 rounded: a quotient only needs to be near
-        for c in range(n_cfg):
-            if wrap_output:
-                out_angle[0, c] = _inline_fold(angle[c])
-            elif unwrap_output:
-                out_angle[0, c] = angle[c] + shift[c]
+    q_angle, q_bias, r_measure = params
+    a_in, b_in, p00_in, p01_in, p10_in, p11_in = src
+    a_out, b_out, p00_out, p01_out, p10_out, p11_out = dst
+    new_angle = acc[i]
+    new_rate = rate[i]
+    step = dt[i]
+    outside = False
+    for c in range(np.uint64(q_angle.shape[0])):  # unsigned: no negative-index wrap
+        b = b_in[c]
+        a = a_in[c] + step * (new_rate - b)
+        q00 = p00_in[c]
+        q01 = p01_in[c]
+        q10 = p10_in[c]
+        q11 = p11_in[c]
+        q00 += step * (step * q11 - q01 - q10 + q_angle[c])
+        q01 -= step * q11
+        q10 -= step * q11
+        q11 += q_bias[c] * step
+        s = q00 + r_measure[c]
+        k0 = q00 / s
+        k1 = q10 / s
+        y = new_angle - a
+        short = _inline_wrap(y, half, full, zero, per_turn) if exact else y
+        a += k0 * short
+        outside |= (abs(y) >= half) | (abs(a) >= bound)
+        up = a >= half  # the state fold, as selects (half = +inf: never)
+        down = a < -half
+        if exact:
+            a = a - full if up else (a + full if down else a)
+        b += k1 * short
+        p00_out[c] = q00 - k0 * q00
+        p01_out[c] = q01 - k0 * q01
+        p10_out[c] = q10 - k1 * q00
+        p11_out[c] = q11 - k1 * q01
+        a_out[c] = a
+        b_out[c] = b
+        if output == _WRAPPED:
+            out_flat[base + c] = _inline_fold(a) if exact else a  # float64; in range, fold(a) is a
+        elif output == _UNWRAPPED:
+            if exact:
+                turned = shift[c] + (360.0 if up else (-360.0 if down else 0.0))
+                shift[c] = turned
+                out_flat[base + c] = a + turned  # float64: exact, continuous
             else:
-                out_angle[0, c] = angle[c]
-        for i in range(1, acc.shape[0]):
-            new_angle = acc[i]
-            new_rate = rate[i]
-            step = dt[i]
-            for c in range(n_cfg):
-                b = bias[c]
-                a = angle[c] + step * (new_rate - b)
-                q00 = p00[c]
-                q01 = p01[c]
-                q10 = p10[c]
-                q11 = p11[c]
-                q00 += step * (step * q11 - q01 - q10 + q_angle[c])
-                q01 -= step * q11
-                q10 -= step * q11
-                q11 += q_bias[c] * step
-                s = q00 + r_measure[c]
-                k0 = q00 / s
-                k1 = q10 / s
-                y = _inline_wrap(new_angle - a, half, full, zero, per_turn)
-                a += k0 * y
-                up = a >= half  # the state fold, as selects (half = +inf: never)
-                down = a < -half
-                a = a - full if up else (a + full if down else a)
-                b += k1 * y
-                p00[c] = q00 - k0 * q00
-                p01[c] = q01 - k0 * q01
-                p10[c] = q10 - k1 * q00
-                p11[c] = q11 - k1 * q01
-                angle[c] = a
-                bias[c] = b
-                if wrap_output:
-                    out_angle[i, c] = _inline_fold(a)  # float64, for output only
-                elif unwrap_output:
-                    turned = shift[c] + (360.0 if up else (-360.0 if down else 0.0))
-                    shift[c] = turned
-                    out_angle[i, c] = a + turned  # float64: exact, continuous
+                out_flat[base + c] = a + shift[c]  # no fold: shift + 0.0 is shift
+        else:
+            out_flat[base + c] = a
+        if keep_bias:
+            bias_flat[base + c] = b
+        if keep_gain:
+            gain_flat[base + c] = k0
+    return outside
+
+
+def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
+    """The loop over samples for one block of configurations [lo, hi), for numba to compile.
+
+    The output kind and the flags are closure constants, so numba compiles (and caches) one
+    lean variant for each: a store a variant does not need costs up to 30 %, and a run-time
+    branch around it stops the configuration loop from vectorising at all. Each row runs the
+    fast version of _sweep_row, or the exact one when the fast one found a value out of range
+    (then the row is run again) or the row before needed it (a wheel passing ±180°, a board
+    upside down: then the fast try would be wasted). The state is double-buffered, state[0] and
+    state[1] in turn, so a row can always be run again from the state before it; the final
+    state is in state[(n - 1) % 2].
+
+    The block's state, shift and parameters are its own arrays (its thread's), the outputs are
+    the whole sweep's, flat (_flat): sample i of configuration c at i * width + c, or
+    (configuration-major) at c * width + i. ``kind`` is where a row goes: "rows" straight
+    into the outputs; "tiled" (when threads share C-contiguous outputs) into a block-own tile
+    of tile_rows rows first, copied out together, because two threads' columns meet inside a
+    64-byte line in most rows (numpy's buffers are not line-aligned, rows need not be), and
+    threads writing one line row after row pass it between cores on every row (~2x slower);
+    "columns" (configuration-major outputs) into a tile too, copied out configuration by
+    configuration, so each configuration's samples are written as one run of tile_rows values
+    rather than one value a row in as many lines as there are configurations.
+    """
+    tiled = kind != "rows"
+    columns = kind == "columns"
+
+    def loop(acc, rate, dt, params, half, full, out_angle, out_bias, out_gain, widths,
+             tile_rows, shift, state, lo, hi):  # fmt: skip
+        zero = full - full  # constants in the state's precision (half may be +inf)
+        one = full / full
+        per_turn = one / full  # 1/360 rounded: a quotient only needs to be near
+        # what the fast row may not see: beyond half a turn, or (wrapped output) beyond 180°
+        bound = full / (one + one) if output == _WRAPPED else half
+        m = hi - lo
+        n = acc.shape[0]
+        par = (params[0], params[1], params[2])
+        even = (state[0, 0], state[0, 1], state[0, 2], state[0, 3], state[0, 4], state[0, 5])
+        odd = (state[1, 0], state[1, 1], state[1, 2], state[1, 3], state[1, 4], state[1, 5])
+        first = state[0, 0]
+        # C order: the three widths are n_cfg; configuration-major: each buffer's own
+        width, bias_width, gain_width = widths
+        for c in range(m):  # sample 0
+            at = np.uint64(lo + c)
+            if output == _WRAPPED:
+                out_angle[at * width if columns else at] = _inline_fold(first[c])
+            elif output == _UNWRAPPED:
+                out_angle[at * width if columns else at] = first[c] + shift[c]
+            else:
+                out_angle[at * width if columns else at] = first[c]
+            if keep_bias:
+                out_bias[at * bias_width if columns else at] = state[0, 1, c]
+            if keep_gain:
+                out_gain[at * gain_width if columns else at] = zero
+        if tiled:  # rows are written at (i - first_row) * m of the tiles, then copied out
+            rows = min(tile_rows, n)
+            out_flat = np.empty(rows * m, dtype=out_angle.dtype)
+            bias_flat = np.empty(rows * m if keep_bias else 0, dtype=out_bias.dtype)
+            gain_flat = np.empty(rows * m if keep_gain else 0, dtype=out_gain.dtype)
+        else:  # rows are written at i * width + lo of the outputs themselves
+            out_flat = out_angle
+            bias_flat = out_bias
+            gain_flat = out_gain
+        fast = True
+        for first_row in range(1, n, tile_rows):  # tile_rows rows at a time (a tile's)
+            last_row = min(first_row + tile_rows, n)
+            for i in range(first_row, last_row):
+                # the row's first output index: affine in i, so the checks that the outputs
+                # do not overlap the state are hoisted out of this loop (a modulo would not be)
+                if tiled:
+                    base = np.uint64(i - first_row) * np.uint64(m)
                 else:
-                    out_angle[i, c] = a
-                if keep_history:
-                    out_bias[i, c] = b
-                    out_gain[i, c] = k0
+                    base = np.uint64(i) * width + np.uint64(lo)
+                # Three inlined copies: the fast row from each buffer into the other (with
+                # both fixed in each copy, the overlap checks are hoisted too: ~20 % of the
+                # time otherwise), and the exact row, rarer, once.
+                odd_row = i % 2 == 1
+                if fast and odd_row:
+                    fast = not _inline_row(i, acc, rate, dt, par, half, full, zero, per_turn,
+                                           bound, out_flat, bias_flat, gain_flat, base, shift,
+                                           even, odd, output, keep_bias, keep_gain,
+                                           False)  # fmt: skip
+                elif fast:
+                    fast = not _inline_row(i, acc, rate, dt, par, half, full, zero, per_turn,
+                                           bound, out_flat, bias_flat, gain_flat, base, shift,
+                                           odd, even, output, keep_bias, keep_gain,
+                                           False)  # fmt: skip
+                if not fast:
+                    src, dst = (even, odd) if odd_row else (odd, even)
+                    fast = not _inline_row(i, acc, rate, dt, par, half, full, zero, per_turn,
+                                           bound, out_flat, bias_flat, gain_flat, base, shift,
+                                           src, dst, output, keep_bias, keep_gain,
+                                           True)  # fmt: skip
+            count = last_row - first_row
+            if columns:  # configuration by configuration: runs of count samples
+                for c in range(m):
+                    at = np.uint64(lo + c)
+                    row = np.uint64(first_row)
+                    _inline_column(out_flat, c, m, out_angle, at * width + row, count)
+                    if keep_bias:
+                        _inline_column(bias_flat, c, m, out_bias, at * bias_width + row, count)
+                    if keep_gain:
+                        _inline_column(gain_flat, c, m, out_gain, at * gain_width + row, count)
+            elif tiled:
+                for i in range(first_row, last_row):
+                    source = np.uint64(i - first_row) * np.uint64(m)
+                    target = np.uint64(i) * width + np.uint64(lo)
+                    _inline_copy(out_flat, source, out_angle, target, m)
+                    if keep_bias:
+                        _inline_copy(bias_flat, source, out_bias, target, m)
+                    if keep_gain:
+                        _inline_copy(gain_flat, source, out_gain, target, m)
 
     return loop
+
+
+def _make_single_loop(output: int, keep_bias: bool, keep_gain: bool):
+    """The loop for a sweep of one configuration, for numba to compile: the exact row alone,
+    the state in registers, the wrap and the folds behind branches (predicted: rarely taken).
+
+    One configuration cannot vectorise, so its time is the latency of the steps' dependency
+    chain. The block loop's double-buffered state puts a store and a load (~5 cycles) in that
+    chain every sample, its select-form wrap puts its whole computation (~30 cycles) in the
+    angle's, and the fast row's bookkeeping adds instructions per sample: here the state never
+    leaves registers and a branch that is not taken costs nothing on the chain. Its values are
+    the exact row's: the branches skip only lines that change nothing (the wrap returns y
+    itself when y is in range, the fold a when it is), and shift + 0.0 is shift. The signature
+    is the block loop's; the outputs are flat, sample i at i (one configuration's buffer is
+    C-contiguous in either layout).
+    """
+
+    def loop(acc, rate, dt, params, half, full, out_angle, out_bias, out_gain, widths,
+             tile_rows, shift, state, lo, hi):  # fmt: skip
+        zero = full - full
+        per_turn = (full / full) / full
+        q_angle, q_bias, r_measure = params[0, 0], params[1, 0], params[2, 0]
+        a, b = state[0, 0, 0], state[0, 1, 0]
+        p00, p01, p10, p11 = state[0, 2, 0], state[0, 3, 0], state[0, 4, 0], state[0, 5, 0]
+        turned = shift[0]
+        n = acc.shape[0]
+        if output == _WRAPPED:
+            out_angle[0] = _inline_fold(a)
+        elif output == _UNWRAPPED:
+            out_angle[0] = a + turned
+        else:
+            out_angle[0] = a
+        if keep_bias:
+            out_bias[0] = b
+        if keep_gain:
+            out_gain[0] = zero
+        for i in range(1, n):
+            new_angle = acc[i]
+            step = dt[i]
+            a = a + step * (rate[i] - b)
+            q00 = p00 + step * (step * p11 - p01 - p10 + q_angle)
+            q01 = p01 - step * p11
+            q10 = p10 - step * p11
+            q11 = p11 + q_bias * step
+            s = q00 + r_measure
+            k0 = q00 / s
+            k1 = q10 / s
+            y = new_angle - a
+            if y >= half or y < -half:
+                y = _inline_wrap(y, half, full, zero, per_turn)
+            a += k0 * y
+            if a >= half:
+                a -= full
+                turned += 360.0
+            elif a < -half:
+                a += full
+                turned -= 360.0
+            b += k1 * y
+            p00 = q00 - k0 * q00
+            p01 = q01 - k0 * q01
+            p10 = q10 - k1 * q00
+            p11 = q11 - k1 * q01
+            if output == _WRAPPED:
+                out_angle[i] = _inline_fold(a)  # float64; the state itself when in range
+            elif output == _UNWRAPPED:
+                out_angle[i] = a + turned
+            else:
+                out_angle[i] = a
+            if keep_bias:
+                out_bias[i] = b
+            if keep_gain:
+                out_gain[i] = k0
+        last = (n - 1) % 2
+        state[last, 0, 0], state[last, 1, 0] = a, b
+        state[last, 2, 0], state[last, 3, 0] = p00, p01
+        state[last, 4, 0], state[last, 5, 0] = p10, p11
+        shift[0] = turned
+
+    return loop
+
+
+_TILE = 32  # rows a block writes into its tile before copying them out (threads, C order)
+# Configuration-major outputs: tiles of as many rows as fit this many bytes (each buffer's),
+# within [_COLUMN_ROWS_MIN, _COLUMN_ROWS_MAX]: the tile stays in the core's L2 and each
+# configuration is written in runs of 128-512 samples (1-4 KB). Measured at 34-256
+# configurations over 360,000 samples (benchmarks/replay_filter.py --layouts).
+_COLUMN_TILE_BYTES = 256 * 1024
+_COLUMN_ROWS_MIN = 32
+_COLUMN_ROWS_MAX = 512
+
+
+def _column_rows(m: int, buffers: int, itemsize: int = 8) -> int:
+    """Rows of a configuration-major tile for a block of m configurations: a power of two."""
+    rows = _COLUMN_ROWS_MAX
+    while rows > _COLUMN_ROWS_MIN and rows * m * buffers * itemsize > _COLUMN_TILE_BYTES:
+        rows //= 2
+    return rows
+
+
+def _copy_row(tile, source, output, target, m):
+    """m values of a flat tile from index source into a flat output from index target. The
+    indices are unsigned and no view is made: a view per row costs two reference-count calls,
+    as much as copying 50 values."""
+    for c in range(np.uint64(m)):
+        output[target + c] = tile[source + c]
+
+
+def _copy_column(tile, c, m, output, target, count):
+    """Configuration c of a flat tile of rows of m values (its first count rows) into count
+    consecutive values of a flat output from index target. Into a view: with the index
+    target + j (unsigned, so it may wrap as far as LLVM knows) the stores are not provably
+    consecutive and compile to scatters, ~4 ns a value; a view's are vector stores."""
+    run = output[target : target + np.uint64(count)]
+    source = np.uint64(c)
+    step = np.uint64(m)
+    for j in range(np.uint64(count)):
+        run[j] = tile[source + j * step]
 
 
 _PER_TURN = 1.0 / 360.0  # a multiply, not a division: the selects after it correct the floor
@@ -506,8 +846,12 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
                 out_angle, out_bias, out_gain, shift, angle, bias, p00, p01, p10, p11,
                 *, output):  # fmt: skip
     """The same steps with numpy arrays over configurations; the fallback without numba."""
-    keep_history = out_bias.shape[0] > 0
+    keep_bias, keep_gain = out_bias.shape[0] > 0, out_gain.shape[0] > 0
     out_angle[0] = angle  # the raw state: _run folds it afterwards when asked
+    if keep_bias:
+        out_bias[0] = bias
+    if keep_gain:
+        out_gain[0] = 0.0
     a, b = angle.copy(), bias.copy()
     q00, q01, q10, q11 = p00.copy(), p01.copy(), p10.copy(), p11.copy()
     for i in range(1, acc.shape[0]):
@@ -532,8 +876,9 @@ def _numpy_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
         b = b + k1 * y
         q00, q01, q10, q11 = q00 - k0 * q00, q01 - k0 * q01, q10 - k1 * q00, q11 - k1 * q01
         out_angle[i] = a + shift if output == _UNWRAPPED else a
-        if keep_history:
+        if keep_bias:
             out_bias[i] = b
+        if keep_gain:
             out_gain[i] = k0
     angle[:], bias[:] = a, b
     p00[:], p01[:], p10[:], p11[:] = q00, q01, q10, q11
@@ -559,13 +904,113 @@ def _python_loop(acc, rate, dt, q_angle, q_bias, r_measure, half, full,
             out_angle[:, c] = angles
         shift[c] = 360.0 * turn[-1]
         if out_bias.shape[0]:
-            out_bias[1:, c] = biases[1:]
-            out_gain[1:, c] = gains[1:]
+            out_bias[:, c] = biases
+        if out_gain.shape[0]:
+            out_gain[:, c] = gains
         angle[c], bias[c] = angles[-1], biases[-1]
         p00[c], p01[c], p10[c], p11[c] = p
 
 
-_compiled_loops: dict[tuple[int, bool], object] = {}
+_compiled_loops: dict[tuple[int, bool, bool, str], object] = {}
+
+# Threads split the configurations into blocks of whole 64-byte lines of output (8 float64
+# configurations), so two threads never write the same line of a row where rows are aligned;
+# within a thread, blocks of at most _BLOCK configurations keep the double-buffered state
+# (2 × 6 values a configuration) in the core's first cache levels.
+_ALIGN = 8
+_BLOCK = 256
+_PAD = 8  # values after each block's own state, so two threads' states never share a line
+
+
+def _config_blocks(n_cfg: int, threads: int) -> list[list[tuple[int, int]]]:
+    """The configurations [0, n_cfg) as one list of (lo, hi) blocks per thread: near-equal
+    shares in multiples of _ALIGN, each cut into blocks of at most _BLOCK."""
+    units = -(-n_cfg // _ALIGN)
+    threads = max(1, min(threads, units))
+    cuts = [min(n_cfg, (units * k // threads) * _ALIGN) for k in range(threads + 1)]
+    return [
+        [(lo, min(lo + _BLOCK, hi)) for lo in range(start, hi, _BLOCK)]
+        for start, hi in zip(cuts, cuts[1:])
+        if hi > start
+    ]
+
+
+def _numba_sweep(loop, threads, config_major, acc, rate, dt, q_angle, q_bias, r_measure,
+                 half, full, out_angle, out_bias, out_gain, shift,
+                 angle, bias, p00, p01, p10, p11):  # fmt: skip
+    """The compiled loop over blocks of configurations, on ``threads`` threads (the loop
+    releases the GIL): the loop signature of the other paths, the state in and out.
+
+    Each block gets its own state, shift and parameters (written back at the end), and writes
+    its own columns of the shared outputs. A configuration's arithmetic does not depend on its
+    block or thread, so the numbers are the same for any split.
+    """
+    n = acc.shape[0]
+    params = np.stack([q_angle, q_bias, r_measure])
+    carried = (angle, bias, p00, p01, p10, p11)
+    (angle_flat, width), (bias_flat, bias_width), (gain_flat, gain_width) = (
+        _flat(buffer, config_major) for buffer in (out_angle, out_bias, out_gain)
+    )
+    widths = (width, bias_width, gain_width)
+    buffers = 1 + (out_bias.size > 0) + (out_gain.size > 0)
+
+    def run(blocks):
+        for lo, hi in blocks:
+            m = hi - lo
+            state = np.empty((2, 6, m + _PAD), dtype=angle.dtype)
+            for k, values in enumerate(carried):
+                state[0, k, :m] = values[lo:hi]
+            block_shift = np.zeros(m + _PAD)
+            block_shift[:m] = shift[lo:hi]
+            rows = _column_rows(m, buffers) if config_major else _TILE
+            loop(acc, rate, dt, np.ascontiguousarray(params[:, lo:hi]), half, full,
+                 angle_flat, bias_flat, gain_flat, widths, rows, block_shift, state,
+                 lo, hi)  # fmt: skip
+            final = state[(n - 1) % 2]
+            for k, values in enumerate(carried):
+                values[lo:hi] = final[k, :m]
+            shift[lo:hi] = block_shift[:m]
+
+    groups = _config_blocks(q_angle.shape[0], threads)
+    if len(groups) == 1:
+        run(groups[0])
+        return
+    errors: list[BaseException] = []
+
+    def worker(blocks):
+        try:
+            run(blocks)
+        except BaseException as err:  # noqa: BLE001 - handed to the calling thread
+            errors.append(err)
+
+    helpers = [threading.Thread(target=worker, args=(g,), daemon=True) for g in groups[1:]]
+    for helper in helpers:
+        helper.start()
+    worker(groups[0])
+    for helper in helpers:
+        helper.join()
+    if errors:
+        raise errors[0]
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _thread_count(threads: int | None, work: int, n_cfg: int) -> int:
+    """threads as asked, or (None) every usable core once the work is PARALLEL_WORK or more;
+    never more threads than blocks of _ALIGN configurations."""
+    if threads is None:
+        threads = usable_cores() if work >= PARALLEL_WORK else 1
+    elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ConfigError(
+            f"The thread count must be a whole number of at least 1, not {threads!r}."
+        )
+    return max(1, min(threads, -(-n_cfg // _ALIGN)))
 
 
 def numba_available() -> bool:
@@ -577,7 +1022,9 @@ def numba_available() -> bool:
     return True
 
 
-def _select_loop(backend: Backend, *, output: int, keep_history: bool, work: int = 0):
+def _select_loop(backend: Backend, *, output: int, keep_bias: bool, keep_gain: bool,
+                 work: int = 0, threads: int = 1, n_cfg: int = 2,
+                 config_major: bool = False):  # fmt: skip
     if backend not in ("auto", "numba", "numpy", "python"):
         raise ConfigError(
             f"The Kalman backend must be auto, numba, numpy or python, not {backend!r}."
@@ -590,15 +1037,22 @@ def _select_loop(backend: Backend, *, output: int, keep_history: bool, work: int
         return partial(_numpy_loop, output=output), "numpy"
     if not numba_available():
         raise ConfigError("The numba backend was asked for but numba is not installed.")
-    key = (output, keep_history)
+    if n_cfg == 1:
+        kind = "single"
+    elif config_major:
+        kind = "columns"
+    else:
+        kind = "tiled" if threads > 1 else "rows"
+    key = (output, keep_bias, keep_gain, kind)
     if key not in _compiled_loops:
         import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
 
-        global _inline_fold, _inline_wrap
+        global _inline_fold, _inline_wrap, _inline_row, _inline_copy, _inline_column
         if _inline_fold is None:
             inline = numba.njit(inline="always", cache=True, error_model="numpy")
             _inline_fold, _inline_wrap = inline(_fold_turn), inline(_short_way_round)
-        _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(
-            _make_kalman_loop(output, keep_history)
-        )
-    return _compiled_loops[key], "numba"
+            _inline_row, _inline_copy = inline(_sweep_row), inline(_copy_row)
+            _inline_column = inline(_copy_column)
+        factory = _make_single_loop(*key[:3]) if kind == "single" else _make_kalman_loop(*key)
+        _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(factory)
+    return partial(_numba_sweep, _compiled_loops[key], threads, config_major), "numba"
