@@ -332,7 +332,7 @@ def filter_rows(
     sample, as the board's does (replay and tune). ``buffers`` (angles, bias) are reused when
     given (a sweep's blocks)."""
     if buffers is None:
-        buffers = _block_buffers(len(inputs.t), len(configs), with_bias)
+        buffers = _block_buffers(len(inputs.t), len(configs), with_bias, precision)
     return _filter_block(inputs, configs, precision, unwrap, buffers)
 
 
@@ -430,7 +430,7 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
     for size in sizes:
         block_configs, block_labels = configs[lo : lo + size], labels[lo : lo + size]
         if keep or buffers is None or buffers[0].shape[0] != size:
-            buffers = _block_buffers(n, size, with_bias)
+            buffers = _block_buffers(n, size, with_bias, options.precision)
         angle, bias, final_bias = filter_rows(inputs, block_configs, precision=options.precision,
                                               unwrap=unwrap, buffers=buffers)  # fmt: skip
         run.final_bias.update(zip(block_labels, final_bias.tolist()))
@@ -448,43 +448,45 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
             for i, label in enumerate(block_labels):
                 run.kept[label] = angle[i]
                 if bias is not None:
-                    run.kept_bias[label] = bias[i]
+                    run.kept_bias[label] = np.asarray(bias[i], dtype=np.float64)
         filtering.advance(size)
         lo += size
     return run
 
 
-def _block_buffers(n: int, size: int, with_bias: bool):
+def _block_buffers(n: int, size: int, with_bias: bool, precision: str = "float64"):
     """The block's series as rows (configuration, sample), C-contiguous: what the metrics and
-    writers read, one configuration's samples side by side."""
+    writers read, one configuration's samples side by side. The kernel writes them directly
+    (configuration-major ``out=``); the bias is in the filter state's precision."""
     angle = np.empty((size, n))
-    bias = np.empty((size, n)) if with_bias else None
+    state = np.float32 if precision == "float32" else np.float64
+    bias = np.empty((size, n), dtype=state) if with_bias else None
     return angle, bias
 
 
 def _filter_block(inputs, configs, precision, unwrap, buffers):
     """One block of configurations over every boot (each starts the filter over), into the
-    block's buffers: (angles, bias or None, final bias per configuration)."""
+    block's rows: (angles, bias or None, final bias per configuration)."""
     angle, bias = buffers
-    with_bias = bias is not None
     final_bias = np.zeros(len(configs))
+    filtered = False
     for span in inputs.spans:
         if span.hi <= span.lo:
             continue
+        part = slice(span.lo, span.hi)
         result = kalman_filter(
-            inputs.acc_angle[span.lo : span.hi],
-            inputs.gyro_rate[span.lo : span.hi],
-            inputs.dt[span.lo : span.hi],
+            inputs.acc_angle[part],
+            inputs.gyro_rate[part],
+            inputs.dt[part],
             configs,
             precision=precision,
             unwrap_output=unwrap,
-            keep_history=with_bias,
+            out=angle.T[part],
+            bias_out=None if bias is None else bias.T[part],
         )
-        angle[:, span.lo : span.hi] = result.angle
-        if with_bias:
-            bias[:, span.lo : span.hi] = result.bias
         final_bias = result.final_bias
-    if not any(span.hi > span.lo for span in inputs.spans):
+        filtered = True
+    if not filtered:
         raise ReplayError(f"{inputs.path} has no samples to filter.")
     return angle, bias, np.asarray(final_bias, dtype=np.float64)
 
