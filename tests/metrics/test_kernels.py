@@ -86,3 +86,29 @@ def test_the_remainder_is_numpys_around_every_branch():
                   1e6, -1e6, np.inf, -np.inf, np.nan, 180.0, -180.0])  # fmt: skip
     for x in a:
         assert same(float(kernels._compiled()["mod_360"](x)), float(np.mod(x, 360.0))), x
+
+
+@pytest.mark.parametrize("n", [65537, 70000, 200_001, 2**21 + 3])
+def test_one_long_window_is_numpys(n):
+    # one set per row longer than 65536 samples (a noise window): the sampled quartile search
+    rng = np.random.default_rng(n)
+    rows = np.array(
+        [
+            *series_of_every_kind(rng, n),
+            10.0
+            + np.cumsum(rng.normal(0, 0.01, n))
+            + rng.normal(0, 0.2, n)
+            + np.where(rng.random(n) < 0.002, 5.0, 0.0),  # filter-like, spikes
+            np.where(np.arange(n) == n - 7, -0.0, rng.normal(5, 1, n)),  # a -0.0 in the window
+            np.where(np.arange(n) == 3, 200.0, rng.normal(5, 1, n)),  # a jump before it
+            np.where(np.arange(n) == n // 2, np.nan, rng.normal(5, 1, n)),  # NaN
+            np.where(np.arange(n) == n // 3, np.inf, rng.normal(5, 1, n)),  # inf
+            rng.normal(0, 1, n) * 100.0,  # a range over 180° without a step of 180°
+            np.r_[np.zeros(1), rng.normal(0, 1, n - 1)],  # a zero before the window only
+        ]
+    )
+    for sets in ([np.array([[0, n]])], [np.array([[11, n]])], [np.array([[5, n - 3]])]):
+        row_sets = np.zeros((len(rows), 1), np.int64)
+        with np.errstate(invalid="ignore"):
+            expected = kernels.summaries(rows, sets, row_sets, backend="numpy")
+        assert same(kernels.summaries(rows, sets, row_sets, backend="numba"), expected)
