@@ -140,12 +140,15 @@ def test_export_writing_moves_with_each_chunk_of_rows(recording, tmp_path, monke
     ]
 
 
-def test_the_tune_grid_moves_with_each_configuration_scored(recording):
-    scorer = _Scorer([_Trial(prepare(open_recording(recording)))], TuneOptions())
+def test_the_tune_grid_moves_as_each_recording_filters_and_scores_its_block(recording):
+    """A block of configurations is filtered and then scored as rows, all at once: the bar
+    moves half way for each recording when its block is filtered, the rest when scored."""
+    trials = [_Trial(prepare(open_recording(recording))) for _ in range(2)]
+    scorer = _Scorer(trials, TuneOptions())
     configs = kalman_grid("0.0005,0.001,0.004", "0.003,0.01", None)
     shares: list[float] = []
     scorer.evaluate(configs, refined=False, done=shares.append)
-    assert shares == [k / len(configs) for k in range(1, len(configs) + 1)]
+    assert shares == [0.25, 0.5, 0.75, 1.0]
 
 
 # ---- the terminal ----
