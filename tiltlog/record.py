@@ -556,7 +556,9 @@ def _filter_text(values: dict[str, float]) -> str:
 def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, keys) -> None:
     next_flush = time.monotonic() + layout.FLUSH_INTERVAL_S
     next_display = 0.0
-    last_samples, last_rate_t = 0, time.monotonic()
+    # the rate by device time: reads come in batches (50 ms apart), so samples counted over a
+    # wall second jitter by a batch while the board's own clock says what its rate is
+    last_samples, last_rate_s = 0, writer.seen_s
     seen_s = writer.seen_s  # device time at the last flush
     while stop.reason is None:
         link.pump(batch_s=BATCH_WAIT_S)
@@ -579,9 +581,10 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
                 state.markers += 1
             state.typed = keys.typed
         if now >= next_flush:
-            rate = (writer.samples_written - last_samples) / max(now - last_rate_t, 1e-9)
-            last_samples, last_rate_t = writer.samples_written, now
-            state.rate_hz = rate
+            device_s = writer.seen_s - last_rate_s
+            new_samples = writer.samples_written - last_samples
+            state.rate_hz = new_samples / device_s if device_s > 0 else 0.0
+            last_samples, last_rate_s = writer.samples_written, writer.seen_s
             if writer.seen_s == seen_s:
                 # No device time passed for a wall second (a stall, a silent board), so no
                 # device second was crossed to bring a /link: one by the wall clock shows it.

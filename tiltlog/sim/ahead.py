@@ -107,9 +107,17 @@ class AheadDevice:
         self._timeout = timeout
         self._lock = threading.Lock()
 
+    def _noticed_a_dead_board(self) -> None:
+        """An idle board sends nothing until the host writes, so a child that died while idle
+        would go unnoticed: look for its end of the pipe (EOF) instead."""
+        if self._idle and self._error is None and not self._process.is_alive():
+            self._idle = False
+            self._receive()
+
     @property
     def in_waiting(self) -> int:
         with self._lock:
+            self._noticed_a_dead_board()
             if not self._buffer and not self._idle:
                 self._receive()
             if not self._buffer and self._error is not None:
@@ -120,6 +128,7 @@ class AheadDevice:
         if size <= 0:
             return b""
         with self._lock:
+            self._noticed_a_dead_board()
             if not self._buffer and not self._idle:
                 self._receive()
             if not self._buffer:
