@@ -55,7 +55,7 @@ def write_series_csv(
     round-trip decimal), NaN as NA; object arrays as quoted text, None/NaN as NA.
     The file appears complete or not at all: it is written beside the target and renamed.
     ``inputs`` are the files the columns came from: the output may not be one of them.
-    ``rows_written(done, total)`` hears each chunk of CHUNK_ROWS rows written (a progress bar).
+    ``rows_written(done, total)`` hears each chunk of rows written (a progress bar).
     """
     path = check_output_path(path, force=force, inputs=inputs)
     names = list(columns)
