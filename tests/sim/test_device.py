@@ -86,7 +86,12 @@ def test_one_truth_frame_per_sample_with_its_seq_and_time():
     assert [tr.t_us for tr in truths] == t_us.tolist()
     angles = np.array([tr.angle_deg for tr in truths])
     t = t_us * 1e-6
-    assert np.allclose(angles[t < 1.0], 10.0) and np.allclose(angles[(t > 1.5) & (t < 2.5)], 20)
+    # The motion starts when the board has booted and calibrated, not at power-on.
+    origin = cap.port.device.motion_start_s
+    assert 0.3 < origin < 0.5
+    moving = t - origin
+    assert np.allclose(angles[moving < 1.0], 10.0)
+    assert np.allclose(angles[(moving > 1.5) & (moving < 2.5)], 20)
     # The truth belongs to the instant the burst read began, which is the sample's time.
     expected = cap.port.scenario.truth(t).angle_deg
     assert np.max(np.abs(angles - expected)) < 1e-3
@@ -114,10 +119,10 @@ def test_after_the_scenario_the_board_runs_on_and_the_truth_holds():
     cap.start()
     cap.pump(seconds=5)
     truths = cap.truths()
-    t = np.array([tr.t_us for tr in truths]) * 1e-6
+    t = np.array([tr.t_us for tr in truths]) * 1e-6 - port.device.motion_start_s
     rate = np.array([tr.rate_dps for tr in truths])
     angle = np.array([tr.angle_deg for tr in truths])
-    assert t.max() > 4.5
+    assert t.max() > 4.0
     assert np.all(rate[t < 2.9][-10:] == pytest.approx(180.0))
     assert np.all(rate[t > 3.01] == 0.0)
     assert np.ptp(angle[t > 3.01]) == 0.0

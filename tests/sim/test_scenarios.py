@@ -5,6 +5,8 @@ from tiltlog.errors import ScenarioError, TiltlogError
 from tiltlog.estimation.angles import wrap_deg
 from tiltlog.sim.scenarios import (
     SCENARIO_NAMES,
+    SegmentMotion,
+    WheelMotion,
     make_scenario,
     scenario_options,
 )
@@ -114,7 +116,11 @@ def test_missing_file_is_one_sentence(tmp_path):
         ("wheel", {"rpmm": "3"}, "The wheel scenario has no option 'rpmm'; its options are "),
         ("wheel", {"rpm": "fast"}, "Option 'rpm' must be a number, not 'fast'."),
         ("wheel", {"radius": "-1"}, "Option 'radius' must be at least 0, not '-1'."),
-        ("wheel", {"mode": "pedal"}, "Option 'mode' must be 'motor' or 'hand', not 'pedal'."),
+        (
+            "wheel",
+            {"mode": "pedal"},
+            "Option 'mode' must be 'motor', 'hand' or 'unbalanced', not 'pedal'.",
+        ),
         ("static", {"duration": "0"}, "Option 'duration' must be greater than 0, not '0'."),
         ("static", {"seed": "1.5"}, "Option 'seed' must be a whole number, not '1.5'."),
         ("angles", {"angles": ","}, "Option 'angles' must list at least one angle"),
@@ -136,3 +142,125 @@ def test_options_come_from_url_strings_and_are_recorded():
     assert s.options["rpm"] == 30.0 and s.options["mode"] == "motor"
     assert scenario_options("wheel")["rpm"] == "30"
     assert scenario_options("file")["path"] is None
+
+
+# -- the hand (Exp 4) and the unbalanced wheel (Exp 5) ---------------------------------------
+
+
+def test_default_steps_and_wheel_are_the_motions_they_were():
+    # Defaults (profile datasheet): the very classes and numbers of before, no hand in them.
+    steps = make_scenario("steps")
+    assert type(steps.motion) is SegmentMotion
+    t = np.linspace(-1, steps.duration_s + 1, 20_001)
+    expected = SegmentMotion(list(steps.holds))(t)
+    truth = steps.truth(t)
+    for got, want in zip(truth, expected, strict=True):
+        assert np.array_equal(got, want)
+    assert truth.linear_h_g == 0.0 and truth.linear_v_g == 0.0
+    for mode, decay in (("motor", None), ("hand", 8.0)):
+        wheel = make_scenario("wheel", {"mode": mode})
+        assert wheel.motion == WheelMotion(2.0, 1.0, 180.0, 0.1, decay)
+
+
+def test_the_study_hand_carries_and_jolts_without_moving_the_angle():
+    plain = make_scenario("steps")
+    study = make_scenario("steps", {"profile": "study"})
+    assert (study.options["carry"], study.options["jolt"]) == (0.05, 2.0)
+    t = np.linspace(0, plain.duration_s, 40_001)
+    hand, still = study.truth(t), plain.truth(t)
+    assert np.array_equal(hand.angle_deg, still.angle_deg)
+    moving = np.abs(np.asarray(hand.linear_h_g)) + np.abs(np.asarray(hand.linear_v_g)) > 0
+    for t_step, after in zip(study.step_times_s, study.holds[1:], strict=True):
+        # the carry during the move, the landing's jolt just after it, nothing once it rings out
+        assert moving[(t > t_step) & (t < after.start_s)].all()
+        assert moving[(t > after.start_s) & (t < after.start_s + 0.05)].any()
+        assert not moving[(t > after.start_s + 0.2) & (t < after.end_s)].any()
+    without = make_scenario("steps", {"profile": "study", "jolt": "0", "carry": "0"})
+    assert type(without.motion) is SegmentMotion  # an option given explicitly wins
+
+
+def test_the_unbalanced_wheel_is_the_study_profiles_and_turns_and_rocks():
+    wheel = make_scenario("wheel", {"profile": "study"})
+    assert wheel.options["mode"] == "unbalanced" and wheel.radius_m == 0.1
+    t = np.arange(0.0, wheel.duration_s, 0.001)
+    truth = wheel.truth(t)
+    assert np.all(truth.angle_deg[t < 2.0] == 0)  # the rest before the first push
+    wrapped = wrap_deg(truth.angle_deg)
+    assert np.any(np.diff(wrapped) < -300)  # turning: the angle passes ±180°
+    rate = truth.rate_dps
+    reversals = np.count_nonzero(np.diff(np.sign(rate[np.abs(rate) > 1.0])) != 0)
+    assert reversals >= 4  # rocking back and forth about the heavy side
+    assert np.max(np.abs(rate)) < 250.0  # the firmware's default gyro range holds it
+    with pytest.raises(ScenarioError, match="Option 'period' must be greater than 0"):
+        make_scenario("wheel", {"mode": "unbalanced", "period": "0"})
+
+
+# -- the study's findings, end to end (the simulated board, the recorder, replay's metrics) ----
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    from tests.helpers.recordings import simulated_on_first_use
+
+    study = {"seed": "1", "profile": "study"}
+    return simulated_on_first_use(
+        tmp_path_factory.mktemp("hand"),
+        {
+            "steps": ("steps", study),
+            "steps_still": ("steps", {**study, "carry": "0", "jolt": "0"}),
+            "wheel": ("wheel", study),
+        },
+    )
+
+
+def _replayed(path):
+    from tiltlog.estimation.angles import unwrap_deg
+    from tiltlog.kalman import kalman_filter
+    from tiltlog.recording.reader import open_recording
+    from tiltlog.replay import prepare
+
+    inputs = prepare(open_recording(path))
+    kalman = kalman_filter(inputs.acc_angle, inputs.gyro_rate, inputs.dt, unwrap_output=True)
+    return inputs, kalman.angle[0], unwrap_deg(inputs.truth)
+
+
+def test_exp4_the_kalman_needs_time_to_recover_after_every_move(recorded):
+    from tiltlog.metrics.steps import step_responses
+
+    settling = {}
+    for name in ("steps", "steps_still"):
+        inputs, kalman, truth = _replayed(recorded(name))
+        responses = step_responses(inputs.t, kalman, inputs.holds)
+        assert len(responses) == 3
+        settling[name] = [r.settling_time_s for r in responses]
+        if name == "steps":
+            t, error = inputs.t, np.abs(kalman - truth)
+            for before in inputs.holds[:-1]:
+                landed = (t > before.end_s + 0.2) & (t < before.end_s + 0.5)
+                assert np.all(error[landed] > 0.5)  # still off 0.3 s after the landing
+    # Settling into ±0.5° takes longer with the hand at each 15° step; the 0→30° step
+    # saturates the ±250 °/s gyro (375 °/s), which dominates its recovery either way.
+    hand, still = settling["steps"], settling["steps_still"]
+    assert all(h > s + 0.3 for h, s in zip(hand[1:], still[1:]))
+    assert min(hand) > 0.5 and still[1] < 0.3 and still[0] > 1.0
+
+
+def test_exp5_acc_angle_resembles_a_sine_and_the_kalman_smooths_it(recorded):
+    from tiltlog.metrics.periodic import periodic_fit
+    from tiltlog.metrics.sinusoid import sinusoid_fit, swinging_stretch
+
+    inputs, kalman, truth = _replayed(recorded("wheel"))
+    t = inputs.t
+    periodic_fit(t, inputs.acc_angle)  # the periodic metric takes the turning, rocking wheel
+    start, end = swinging_stretch(t, truth)
+    assert end - start > 8.0
+    # One swing of the rocking wheel, after it came back over the top
+    rocking = (t > start) & (t < end)
+    period = 1.0 / sinusoid_fit(t[rocking], truth[rocking]).frequency_hz
+    swing = (t > start + 0.5) & (t < start + 0.5 + period)
+    acc = sinusoid_fit(t[swing], inputs.acc_angle[swing])
+    fused = sinusoid_fit(t[swing], kalman[swing], frequency_hz=acc.frequency_hz)
+    assert acc.amplitude_deg > 30 and acc.explained > 0.99  # "resembles a sine wave"
+    assert fused.explained > acc.explained and fused.residual_std_deg < acc.residual_std_deg
+    roughness = [np.sqrt(np.mean(np.diff(x[swing], 2) ** 2)) for x in (inputs.acc_angle, kalman)]
+    assert roughness[1] < roughness[0] / 10  # the spikes are the accelerometer's, not the fit's

@@ -27,8 +27,8 @@ from .streaming import Capture, open_sim
         (
             "sim://wheel?rpmm=3",
             "sim://wheel?rpmm=3 could not be opened: the wheel scenario has "
-            "no option 'rpmm'; its options are decay, duration, mode, noise, radius, rest, rpm, "
-            "seed, spinup.",
+            "no option 'rpmm'; its options are decay, duration, mode, noise, period, profile, "
+            "push_every, radius, rest, rpm, seed, spinup, trial.",
         ),
         (
             "sim://static?rate=5000",

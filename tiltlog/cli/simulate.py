@@ -81,6 +81,10 @@ def simulate_to_file(
     `output`, and neither leaves a file. show_progress draws a bar on stderr; ``progress``
     hears the same device seconds, up to 4 times a second, then the total once it is whole."""
     options = dict(options or {})
+    if trial != 1:
+        # The trial is the scenario's too: the study profile starts each trial at its own
+        # point of the session (a trial 1 leaves the URL as it always was).
+        options.setdefault("trial", str(trial))
     if scenario not in SCENARIO_NAMES:
         raise ConfigError(
             f"Unknown scenario {scenario!r}; choose one of {', '.join(SCENARIO_NAMES)}."

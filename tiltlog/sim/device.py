@@ -31,7 +31,7 @@ import struct
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from serial import SerialException
@@ -43,6 +43,7 @@ from tiltlog.sim.clock import TICKS_PERIOD, VirtualClock, ticks_add, ticks_diff
 from tiltlog.sim.faults import Counter, FaultCounts, FaultPlan, LinkInjector
 from tiltlog.sim.hardware import build_hardware
 from tiltlog.sim.i2c_bus import EioSchedule
+from tiltlog.sim.profiles import profile
 from tiltlog.sim.scenarios import Scenario, make_scenario
 from tiltlog.sim.sensor_model import MotionTruth, SensorParams
 from tiltlog.sim.url import SimOptions
@@ -72,28 +73,39 @@ _REPL_BANNER = (
 )
 
 
-@dataclass(frozen=True)
-class _HeldAfterEnd:
-    """A scenario's motion, at rest at its final angle once its duration has passed."""
+class PlayedMotion:
+    """A scenario's motion as the board plays it: timed from ``origin_s`` (the end of the
+    board's first boot, calibration included: the motion a scenario describes starts once the
+    board is ready, however long its calibration takes), and at rest at its final angle once
+    ``duration_s`` has passed. Before the origin the board rests as the motion starts."""
 
-    motion: Callable[[np.ndarray], MotionTruth]
-    end_s: float
+    def __init__(self, motion: Callable[[np.ndarray], MotionTruth], duration_s: float) -> None:
+        self.motion = motion
+        self.duration_s = duration_s
+        self.origin_s = 0.0
 
     def __call__(self, t_s: np.ndarray) -> MotionTruth:
-        t = np.asarray(t_s, dtype=float)
-        after = t > self.end_s
-        truth = self.motion(np.minimum(t, self.end_s))
+        tau = np.asarray(t_s, dtype=float) - self.origin_s
+        after = tau > self.duration_s
+        truth = self.motion(np.minimum(tau, self.duration_s))
         if not after.any():
             return truth
         rate = np.where(after, 0.0, truth.rate_dps)
         accel = np.where(after, 0.0, truth.accel_dps2)
-        return MotionTruth(truth.angle_deg, rate, accel, truth.radius_m)
+        # At rest after the end: no hand moves the board any more either.
+        return truth._replace(
+            rate_dps=rate,
+            accel_dps2=accel,
+            linear_h_g=np.where(after, 0.0, truth.linear_h_g),
+            linear_v_g=np.where(after, 0.0, truth.linear_v_g),
+        )
 
 
 def played_scenario(options: SimOptions) -> Scenario:
-    """The scenario a board with these options plays: its motion, held after its end."""
+    """The scenario a board with these options plays: its motion timed from the end of the
+    board's boot (SimulatedDevice sets the origin) and held after its end."""
     scenario = make_scenario(options.scenario, options.scenario_options)
-    return replace(scenario, motion=_HeldAfterEnd(scenario.motion, scenario.duration_s))
+    return replace(scenario, motion=PlayedMotion(scenario.motion, scenario.duration_s))
 
 
 class BoardClock:
@@ -184,9 +196,12 @@ def _scheduled_events(plan: FaultPlan) -> list[tuple[int, str, float]]:
     return sorted(events)
 
 
-def _firmware_config(options: SimOptions) -> dict | None:
-    """The config.py settings the URL overrides (the board's defaults otherwise)."""
-    config = {"sample_rate_hz": options.rate_hz} if options.rate_hz else {}
+def _firmware_config(options: SimOptions, scenario: Scenario) -> dict | None:
+    """The config.py settings the URL and the profile override (the board's defaults
+    otherwise): the study's board ran its own program, with its own calibration."""
+    config = dict(profile(scenario.profile).firmware)
+    if options.rate_hz:
+        config["sample_rate_hz"] = options.rate_hz
     if options.gyro_axis is not None:
         config["gyro_axis"] = options.gyro_axis  # e.g. the study's Exp 5 wrong axis
     return config or None
@@ -212,7 +227,7 @@ class SimulatedDevice:
         self.board_clock = BoardClock(self._phys, start_us=options.ticks_start)
         self._i2c = _ReadTimer(self.hardware.i2c, self._phys)
         self._port = _BoardPort(self._board_write, self._board_read)
-        self._fw_config = _firmware_config(options)
+        self._fw_config = _firmware_config(options, self.scenario)
         self._uid = b"SIM" + struct.pack(">I", seed & 0xFFFFFFFF) + b"\x00"
 
         self._counts = Counter()
@@ -245,6 +260,7 @@ class SimulatedDevice:
         self.boots = 0
         self._next_ns = 0  # virtual time of the board's next step
         self._boot()
+        self._start_motion()
         self._v0_ns = self._phys.now_ns()
         self._w0 = wall_clock()
 
@@ -257,6 +273,12 @@ class SimulatedDevice:
     @property
     def fault_counts(self) -> FaultCounts:
         return self._counts.snapshot(unplugged=self._unplugged, eio=self.hardware.i2c.eio_injected)
+
+    @property
+    def motion_start_s(self) -> float:
+        """Physical (virtual) seconds since power-on at which the scenario's motion began: the
+        end of the board's first boot, calibration included."""
+        return self.scenario.motion.origin_s
 
     @property
     def virtual_time_s(self) -> float:
@@ -357,6 +379,13 @@ class SimulatedDevice:
             return
         self.firmware = fw
         self._next_ns = self._phys.now_ns()
+
+    def _start_motion(self) -> None:
+        """The scenario's motion starts now that the board has booted and calibrated. The
+        sensor samples made ahead of time are made again with the same noise, so the data
+        follow the motion's new timing and every later draw is what it would have been."""
+        self.scenario.motion.origin_s = self._phys.now_s()
+        self.hardware.chip.remake_ahead()
 
     def _print(self, text: bytes) -> None:
         # REPL output is text on the same wire (whole lines, so the link's rules hold).

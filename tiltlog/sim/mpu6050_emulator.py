@@ -82,12 +82,25 @@ class _SampleStream:
         # and the bias walk stay continuous.
         while k >= self._k0 + self._count:
             self._k0 += self._count
-            start_s = self.epoch_ns * 1e-9 + self._k0 * self._decimate / self._num
-            block = self.model.generate(start_s, self._block_len, self.config, self._state)
-            self._state = block.end_state
-            self._block = block
-            self._count = self._block_len
-            self._images = register_images(block.values, self.config)
+            self._make_block()
+
+    def _make_block(self) -> None:
+        # What the block starts from is kept, so that remake() can draw it again.
+        self._block_from = (self._state, self.model.rng.bit_generator.state)
+        start_s = self.epoch_ns * 1e-9 + self._k0 * self._decimate / self._num
+        block = self.model.generate(start_s, self._block_len, self.config, self._state)
+        self._state = block.end_state
+        self._block = block
+        self._count = self._block_len
+        self._images = register_images(block.values, self.config)
+
+    def remake(self) -> None:
+        """Generate the current block again from the same filter state and the same random
+        draws: after the motion changed (its timing), the noise stays what it was."""
+        if self._block is None:
+            return
+        self._state, self.model.rng.bit_generator.state = self._block_from
+        self._make_block()
 
 
 class EmulatedMPU6050:
@@ -154,6 +167,11 @@ class EmulatedMPU6050:
             now = self.clock.now_ns()
             state = self._stream.state_at(now)
             self._stream = _SampleStream(self.model, self.config, now, state)
+
+    def remake_ahead(self) -> None:
+        """The samples generated ahead of now, made again (see _SampleStream.remake)."""
+        if self._stream is not None:
+            self._stream.remake()
 
     def _write_power(self, value: int) -> None:
         if value & _DEVICE_RESET:

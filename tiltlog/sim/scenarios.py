@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -18,7 +19,10 @@ from typing import Any
 import numpy as np
 
 from tiltlog.errors import ScenarioError
+from tiltlog.sim.hand import HandMotion, Move
+from tiltlog.sim.profiles import DEFAULT_PROFILE, PROFILE_NAMES, option_defaults
 from tiltlog.sim.sensor_model import MotionTruth
+from tiltlog.sim.wheel import UnbalancedWheel, UnbalancedWheelMotion, push_schedule
 
 Truth = MotionTruth
 
@@ -138,6 +142,8 @@ class Scenario:
     step_times_s: tuple[float, ...] = ()  # when each move between holds begins
     radius_m: float = 0.0
     options: Mapping[str, Any] = field(default_factory=dict)  # every option, resolved
+    profile: str = DEFAULT_PROFILE  # tiltlog.sim.profiles: the bench the board sits on
+    trial: int = 1  # which trial of its experiment (the study profile's session timeline)
 
     def truth(self, t_s: np.ndarray | float) -> Truth:
         """Ground truth at ``t_s`` seconds since power-on (array in, arrays out)."""
@@ -188,9 +194,25 @@ def _angle_list(name: str, text: str) -> tuple[float, ...]:
 
 
 def _mode(name: str, text: str) -> str:
-    if text not in ("motor", "hand"):
-        raise ScenarioError(f"Option '{name}' must be 'motor' or 'hand', not '{text}'.")
+    if text not in ("motor", "hand", "unbalanced"):
+        raise ScenarioError(
+            f"Option '{name}' must be 'motor', 'hand' or 'unbalanced', not '{text}'."
+        )
     return text
+
+
+def _profile(name: str, text: str) -> str:
+    if text not in PROFILE_NAMES:
+        choices = " or ".join(f"'{p}'" for p in PROFILE_NAMES)
+        raise ScenarioError(f"Option '{name}' must be {choices}, not '{text}'.")
+    return text
+
+
+def _trial(name: str, text: str) -> int:
+    value = _seed(name, text)
+    if value < 1:
+        raise ScenarioError(f"Option '{name}' must be 1 or more, not '{text}'.")
+    return value
 
 
 def _text(name: str, text: str) -> str:
@@ -199,7 +221,12 @@ def _text(name: str, text: str) -> str:
     return text
 
 
-_COMMON = {"seed": (_seed, "0"), "noise": (_non_negative, "1")}
+_COMMON = {
+    "seed": (_seed, "0"),
+    "noise": (_non_negative, "1"),
+    "profile": (_profile, DEFAULT_PROFILE),
+    "trial": (_trial, "1"),
+}
 _OPTIONS: dict[str, dict[str, tuple[Callable[[str, str], Any], str | None]]] = {
     "static": {"duration": (_positive, "30"), "angle": (_any_number, "0")},
     "long": {"duration": (_positive, "120"), "angle": (_any_number, "0")},
@@ -212,6 +239,10 @@ _OPTIONS: dict[str, dict[str, tuple[Callable[[str, str], Any], str | None]]] = {
         "angles": (_angle_list, "0,30,45,60"),
         "hold": (_positive, "5"),
         "move": (_positive, "0.15"),
+        # The hand (tiltlog.sim.hand): 0 and 0 move the board by its rotation alone.
+        "carry": (_any_number, "0"),  # m carried sideways during each move
+        "jolt": (_non_negative, "0"),  # g: the landing's peak
+        "jolt_length": (_positive, "0.02"),  # s: the landing's first lobe
     },
     "wheel": {
         "rpm": (_non_negative, "30"),
@@ -221,6 +252,9 @@ _OPTIONS: dict[str, dict[str, tuple[Callable[[str, str], Any], str | None]]] = {
         "rest": (_non_negative, "2"),
         "spinup": (_non_negative, "1"),
         "decay": (_positive, "8"),
+        # mode=unbalanced (tiltlog.sim.wheel): the heavy side's pendulum and the hand's pushes
+        "period": (_positive, "4"),
+        "push_every": (_positive, "15"),
     },
     "file": {"path": (_text, None), "radius": (_non_negative, "0")},
 }
@@ -247,9 +281,12 @@ def _resolve(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
         raise ScenarioError(
             f"The {name} scenario has no option '{unknown[0]}'; its options are {known}."
         )
+    # The profile first: it changes the defaults of other options.
+    profile = _profile("profile", str(given.get("profile", DEFAULT_PROFILE)).strip())
+    defaults = option_defaults(profile, name)
     values = {}
     for key, (parse, default) in spec.items():
-        text = given.get(key, default)
+        text = given.get(key, defaults.get(key, default))
         if text is None:
             raise ScenarioError(f"The {name} scenario needs the option '{key}'.")
         values[key] = parse(key, str(text).strip())
@@ -281,13 +318,17 @@ def _sequence(name: str, experiment: int, o: dict[str, Any]) -> Scenario:
     duration = holds[-1].end_s
     steps = tuple(h.end_s for h in holds[:-1])
     refs = tuple(dict.fromkeys(o["angles"]))
+    motion: Callable[[np.ndarray], Truth] = SegmentMotion(holds)
+    if o.get("carry", 0.0) != 0.0 or o.get("jolt", 0.0) > 0.0:  # the steps scenario's hand
+        moves = [Move(h.end_s, nxt.start_s - h.end_s) for h, nxt in zip(holds, holds[1:])]
+        motion = HandMotion(motion, moves, o["carry"], o["jolt"], o["jolt_length"])
     return Scenario(
         name,
         experiment,
         duration,
         o["seed"],
         o["noise"],
-        SegmentMotion(holds),
+        motion,
         reference_angles_deg=refs,
         holds=tuple(holds),
         step_times_s=steps,
@@ -296,7 +337,11 @@ def _sequence(name: str, experiment: int, o: dict[str, Any]) -> Scenario:
 
 def _wheel(o: dict[str, Any]) -> Scenario:
     decay = o["decay"] if o["mode"] == "hand" else None
-    motion = WheelMotion(o["rest"], o["spinup"], o["rpm"] * 6.0, o["radius"], decay)
+    motion: Callable[[np.ndarray], Truth]
+    if o["mode"] == "unbalanced":
+        motion = _unbalanced_wheel(o)
+    else:
+        motion = WheelMotion(o["rest"], o["spinup"], o["rpm"] * 6.0, o["radius"], decay)
     rest = (Hold(0.0, o["rest"], 0.0),) if o["rest"] > 0 else ()
     return Scenario(
         "wheel",
@@ -309,6 +354,21 @@ def _wheel(o: dict[str, Any]) -> Scenario:
         step_times_s=(o["rest"],),
         radius_m=o["radius"],
     )
+
+
+def _unbalanced_wheel(o: dict[str, Any]) -> UnbalancedWheelMotion:
+    """Pushed by hand from the end of the rest, every ``push_every`` s; integrated a second
+    past the duration, so a board that boots late still sees the motion to its end."""
+    span = max(o["duration"] - o["rest"], 0.0) + 1.0
+    wheel = UnbalancedWheel(
+        period_s=o["period"],
+        decay_s=o["decay"],
+        push_dps=o["rpm"] * 6.0,
+        push_s=o["spinup"],
+        push_due_s=push_schedule(0.0, o["push_every"], span),
+        duration_s=span,
+    )
+    return UnbalancedWheelMotion(wheel, o["rest"], o["radius"])
 
 
 def _from_file(o: dict[str, Any]) -> Scenario:
@@ -375,5 +435,21 @@ def make_scenario(name: str, options: Mapping[str, Any] | None = None) -> Scenar
     return _with_options(scenario, o)
 
 
+@lru_cache(maxsize=1)
+def study_durations() -> dict[int, float]:
+    """How long each of the study's experiments 1-4 runs with its default options (s): the
+    study profile's session timeline puts its trials back to back."""
+    return {1: _seconds("static"), 2: _seconds("long"), 3: _seconds("angles"), 4: _seconds("steps")}
+
+
+def _seconds(name: str) -> float:
+    return make_scenario(name).duration_s
+
+
 def _with_options(scenario: Scenario, resolved: dict[str, Any]) -> Scenario:
-    return replace(scenario, options=MappingProxyType(resolved))
+    return replace(
+        scenario,
+        options=MappingProxyType(resolved),
+        profile=resolved["profile"],
+        trial=resolved["trial"],
+    )

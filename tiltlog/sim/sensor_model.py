@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tiltlog.sim.bench import Bench, Vibration
 from tiltlog.sim.lowpass import first_order_lowpass, lowpass_coefficient
 
 STANDARD_GRAVITY = 9.80665  # m/s², the g the accelerometer's LSB/g is specified against
@@ -132,6 +133,11 @@ class MotionTruth(NamedTuple):
     rate_dps: np.ndarray
     accel_dps2: np.ndarray
     radius_m: np.ndarray | float  # distance from the rotation axis to the sensor
+    #: Linear acceleration of the board itself (a hand carrying it, a jolt on landing), in g,
+    #: in the world frame: along the horizontal of the tilt plane and up. Rotated into the
+    #: board frame by the angle; it adds to what the accelerometer reads, not to the truth angle.
+    linear_h_g: np.ndarray | float = 0.0
+    linear_v_g: np.ndarray | float = 0.0
 
 
 @dataclass(frozen=True)
@@ -175,15 +181,29 @@ class SensorModel:
         params: SensorParams | None = None,
         *,
         seed: int = 0,
+        bench: Bench | None = None,
     ) -> None:
         self.truth = truth
         self.params = params if params is not None else SensorParams()
+        self.bench = bench if bench is not None else Bench()
         self.rng = np.random.default_rng(seed)
         self._board_to_sensor = _rotation(self.params.misalignment_deg)
+        self._vibration = Vibration(self.bench, seed) if self.bench.vibrates else None
 
     def die_temperature_c(self, t_s: np.ndarray) -> np.ndarray:
+        """The die's temperature ``t_s`` seconds after this trial's boot: it has been warming
+        since the board was powered, ``bench.power_on_s`` before."""
         p = self.params
-        return p.ambient_temp_c + p.self_heating_c * (1.0 - np.exp(-t_s / p.self_heating_tau_s))
+        bench = self.bench
+        since_power_on = t_s + bench.power_on_s
+        temp = p.ambient_temp_c + p.self_heating_c * (
+            1.0 - np.exp(-since_power_on / p.self_heating_tau_s)
+        )
+        if bench.room_swing_c:
+            temp = temp + bench.room_swing_c * np.sin(
+                2.0 * math.pi * since_power_on / bench.room_period_s
+            )
+        return temp
 
     def ideal(self, t_s: np.ndarray) -> np.ndarray:
         """Noise-free, unfiltered channels at times ``t_s``: shape (n, 7), sensor frame."""
@@ -193,9 +213,18 @@ class SensorModel:
         omega = np.radians(truth.rate_dps)
         alpha = np.radians(truth.accel_dps2)
         radius_g = np.asarray(truth.radius_m) / p.gravity_mps2
+        # Specific force in the world frame (horizontal in the tilt plane, up): gravity's 1 g
+        # plus the board's own linear acceleration; into the board frame by the tilt.
+        force_h = truth.linear_h_g
+        force_v = 1.0 + np.asarray(truth.linear_v_g)
+        if self._vibration is not None:
+            shake_h, shake_v = self._vibration(t_s)
+            force_h = force_h + shake_h
+            force_v = force_v + shake_v
+        sin, cos = np.sin(theta), np.cos(theta)
         board_force = np.zeros((len(t_s), 3))
-        board_force[:, 1] = np.sin(theta) - alpha * radius_g
-        board_force[:, 2] = np.cos(theta) - omega**2 * radius_g
+        board_force[:, 1] = force_h * cos + force_v * sin - alpha * radius_g
+        board_force[:, 2] = force_v * cos - force_h * sin - omega**2 * radius_g
         board_rate = np.zeros((len(t_s), 3))
         board_rate[:, 0] = truth.rate_dps
         temp = self.die_temperature_c(t_s)
