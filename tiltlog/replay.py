@@ -7,6 +7,14 @@ configurations (a sweep is one vectorised pass) and, if asked, a complementary f
 metrics the session's experiment calls for. It also re-runs the board's filter in float32 from
 the recording's HELLO and says how closely that reproduces the board's angle.
 
+With ``restart_at_holds`` it also scores the study's Exp 3 procedure: the study explains its
+error growing with the angle by its filter calibrating anew at each angle, with only the Tukey
+rule taking that start-up out of each hold's mean (paper 5.3.2). The Kalman configurations (and
+the board's filter, from its HELLO) are run once more, each started afresh at the first sample of
+each hold from the TKJ library's start, angle 0 (tiltlog.estimation.restarts; docs/replay.md says
+why), and the accuracy metric is computed over those series into
+``metrics["accuracy_restarted"]``, beside the continuous filter's ``metrics["accuracy"]``.
+
 A sweep runs in blocks of configurations sized to a memory budget (tiltlog.estimation.blocks):
 each block is filtered in one pass, scored for all its configurations at once
 (tiltlog.metrics.registry.compute_estimate_metrics) and handed to an optional ``series``
@@ -32,6 +40,7 @@ from tiltlog.errors import ConfigError, DataError, ReplayError
 from tiltlog.estimation.angles import unwrap_deg, wrapped_difference
 from tiltlog.estimation.baselines import ComplementaryConfig, complementary_filter
 from tiltlog.estimation.blocks import DEFAULT_BUDGET_BYTES, MIN_BUDGET_BYTES, block_sizes
+from tiltlog.estimation.restarts import START_ZERO, restarted_kalman, segments_within
 from tiltlog.estimation.sweep import config_label
 from tiltlog.experiments import Experiment
 from tiltlog.kalman import (
@@ -42,7 +51,7 @@ from tiltlog.kalman import (
     board_replica,
     kalman_filter,
 )
-from tiltlog.metrics.holds import Hold
+from tiltlog.metrics.holds import Hold, HoldAccuracy, hold_accuracy_rows
 from tiltlog.metrics.noise import Window, settled_window
 from tiltlog.metrics.references import recording_holds
 from tiltlog.metrics.registry import (
@@ -51,6 +60,7 @@ from tiltlog.metrics.registry import (
     compute_estimate_metrics,
     compute_metrics,
     metric_names,
+    resolve_holds,
 )
 from tiltlog.metrics.rows import EstimateBlock
 from tiltlog.recording.reader import Recording
@@ -81,6 +91,9 @@ class ReplayOptions:
     score_from_s: float | None = None
     # bytes the Kalman series of one block may take (tiltlog.estimation.blocks)
     memory_budget_bytes: int = DEFAULT_BUDGET_BYTES
+    # the study's Exp 3 procedure as well: accuracy of the filters restarted at each hold
+    # (metrics["accuracy_restarted"]; the module docstring)
+    restart_at_holds: bool = False
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.filters if f not in FILTERS]
@@ -258,16 +271,25 @@ def replay_recording(
     metrics = _metrics(inputs, [m for m in names if m != "drift"], baselines, None, windows,
                        truth)  # fmt: skip
     scoring.advance()
+    restarts = None
+    if options.restart_at_holds:  # before the sweep: a recording without holds says so first
+        holds = resolve_holds(_metric_inputs(inputs, baselines, windows, truth, lookup=baselines))
+        restarts = restart_plan(inputs, holds)
     kalman = _KalmanRun(labels=labels)
     if configs:
         kalman = _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, baselines,
                                 series=series, with_bias=with_bias or keep_series,
-                                keep=keep_series, filtering=filtering)  # fmt: skip
+                                keep=keep_series, filtering=filtering,
+                                restarts=restarts)  # fmt: skip
     if "drift" in names:  # beside the gyro's drift, the (first) Kalman filter's bias estimate
         first_bias = kalman.final_bias.get(labels[0]) if labels else None
         metrics.update(_metrics(inputs, ["drift"], baselines, first_bias, windows, truth))
     metrics = _merged({m: metrics[m] for m in names}, kalman.metrics, _order(baselines, labels))
     _check_accuracy(inputs, metrics)
+    if restarts is not None:
+        restarted = {"board": _board_restarted(inputs, restarts, options.precision),
+                     **kalman.restarted}  # fmt: skip
+        metrics = _with_restarted(metrics, restarted)
     axis = metrics.get("axis")
     if axis is not None and getattr(axis, "status", "") == "mismatch":
         warnings.append(axis.message)
@@ -409,15 +431,18 @@ class _KalmanRun:
     final_bias: dict = field(default_factory=dict)  # label -> °/s
     kept: dict = field(default_factory=dict)  # label -> angle series
     kept_bias: dict = field(default_factory=dict)  # label -> bias series
+    restarted: dict = field(default_factory=dict)  # label -> HoldAccuracy of each hold, restarted
 
 
 def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, baselines, *, series,
-                   with_bias, keep, filtering) -> _KalmanRun:  # fmt: skip
+                   with_bias, keep, filtering, restarts=None) -> _KalmanRun:  # fmt: skip
     """The sweep in blocks within the memory budget: each filtered, scored for all its
-    configurations at once, handed to ``series``, then dropped (or kept)."""
+    configurations at once, handed to ``series``, then dropped (or kept). With ``restarts``
+    (a RestartPlan) each block is also run restarted at each hold, in one pass, and scored."""
     configs = options.configs
     n = len(inputs.t)
-    per_value = 8 * (2 if with_bias else 1)
+    # the restarted series are one more (k, n) float64 array per block
+    per_value = 8 * ((2 if with_bias else 1) + (restarts is not None))
     # blocks small enough that a long sweep's bar moves (~PROGRESS_STEPS of them), never so
     # small that the filter loses its speed (it runs many configurations side by side)
     steps = max(MIN_BLOCK, -(-len(configs) // PROGRESS_STEPS))
@@ -442,6 +467,11 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
             raise ReplayError(f"{inputs.path}: {err}") from err
         for name, by_label in scored.items():
             run.metrics.setdefault(name, {}).update(by_label)
+        if restarts is not None:
+            rows = restarted_kalman(inputs.acc_angle, inputs.gyro_rate, inputs.dt, block_configs,
+                                    restarts.segments, start=START_ZERO,
+                                    precision=options.precision)  # fmt: skip
+            run.restarted.update(zip(block_labels, restarted_accuracy(inputs, rows, restarts)))
         if series is not None:
             series(block_labels, angle, bias)
         if keep:
@@ -452,6 +482,82 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
         filtering.advance(size)
         lo += size
     return run
+
+
+@dataclass(frozen=True)
+class RestartPlan:
+    """Where a restarted filter runs (ReplayOptions.restart_at_holds): each hold's samples, and
+    the segments the filter is restarted over (the holds, cut where a boot starts: the
+    continuous filter starts over there too)."""
+
+    holds: tuple[Hold, ...]
+    ranges: tuple[tuple[int, int], ...]  # each hold's samples [lo, hi), sorted and disjoint
+    segments: tuple[tuple[int, int], ...]
+
+
+def restart_plan(inputs: ReplayInputs, holds) -> RestartPlan:
+    """The holds' sample ranges, as hold_accuracy selects them (start_s <= t <= end_s). A hold
+    from a marker lasts until the next marker, both ends included: their shared sample is the
+    next hold's first, where its filter restarts, so the earlier hold ends before it."""
+    if not holds:
+        raise ConfigError(
+            f"{inputs.path} has no holds to restart the filter at (no reference markers, no "
+            "still stretch in the truth or the sensor), so leave out --restart-at-holds for it."
+        )
+    t = inputs.t
+    ranges = [[int(np.searchsorted(t, h.start_s, side="left")),
+               int(np.searchsorted(t, h.end_s, side="right"))] for h in holds]  # fmt: skip
+    for this, following in zip(ranges, ranges[1:]):
+        this[1] = min(this[1], following[0])
+    for hold, (lo, hi) in zip(holds, ranges):
+        if hi - lo < 2:
+            raise ReplayError(
+                f"{inputs.path}: the hold from {hold.start_s:g} s to {hold.end_s:g} s holds "
+                "fewer than 2 samples."
+            )
+    kept = tuple((lo, hi) for lo, hi in ranges)
+    boots = [s.lo for s in inputs.spans]
+    return RestartPlan(tuple(holds), kept, tuple(segments_within(kept, boots)))
+
+
+def restarted_accuracy(
+    inputs: ReplayInputs, rows: np.ndarray, plan: RestartPlan
+) -> list[tuple[HoldAccuracy, ...]]:
+    """The accuracy metric of each restarted row (k, n): each hold scored on its own slice, as
+    the metric kernels unwrap a whole row and the NaN between the holds would spoil the later
+    holds."""
+    t = inputs.t
+    per_hold = [hold_accuracy_rows(t[lo:hi], rows[:, lo:hi], (hold,))
+                for hold, (lo, hi) in zip(plan.holds, plan.ranges)]  # fmt: skip
+    return [tuple(scored[k][0] for scored in per_hold) for k in range(rows.shape[0])]
+
+
+def _board_restarted(inputs: ReplayInputs, plan: RestartPlan, precision: str):
+    """The board's filter (each boot's HELLO parameters) restarted at each hold, on the
+    replay's inputs, scored like the Kalman configurations."""
+    row = np.full((1, len(inputs.t)), np.nan)
+    by_config: dict[KalmanConfig, list[tuple[int, int]]] = {}
+    for lo, hi in plan.segments:  # within one span each: segments_within cut them there
+        span = next(s for s in inputs.spans if s.lo <= lo < s.hi)
+        by_config.setdefault(board_config(span.device), []).append((lo, hi))
+    for config, segments in by_config.items():
+        part = restarted_kalman(inputs.acc_angle, inputs.gyro_rate, inputs.dt, config, segments,
+                                start=START_ZERO, precision=precision)  # fmt: skip
+        for lo, hi in segments:
+            row[0, lo:hi] = part[0, lo:hi]
+    return restarted_accuracy(inputs, row, plan)[0]
+
+
+def _with_restarted(metrics: dict, restarted: dict) -> dict:
+    """``metrics`` with "accuracy_restarted" right after "accuracy" (the report's order), or
+    last when the continuous accuracy was not asked for."""
+    out = {}
+    for name, value in metrics.items():
+        out[name] = value
+        if name == "accuracy":
+            out["accuracy_restarted"] = restarted
+    out.setdefault("accuracy_restarted", restarted)
+    return out
 
 
 def _block_buffers(n: int, size: int, with_bias: bool, precision: str = "float64"):

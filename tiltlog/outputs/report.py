@@ -176,19 +176,25 @@ def _drift(experiment: Experiment, trials: list[TrialResult]) -> str:
     return "Drift of the gyro-integrated angle (linear fit)\n" + _table(header, rows)
 
 
-def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
-    ests = _estimates(trials)
-    header = ["reference °", *[estimate_name(e) for e in ests]]
+def _hold_errors(trials: list[TrialResult], metric: str, ests: list[str]):
+    """Each estimate's hold errors and stds by reference angle, over all trials."""
     errors: dict[float, dict[str, list[float]]] = {}
     spread: dict[float, dict[str, list[float]]] = {}
     for r in trials:
         for est in ests:
-            for h in r.metrics["accuracy"][est]:
+            for h in r.metrics[metric][est]:
                 if h.error_deg is None or h.hold.reference_deg is None:
                     continue
                 ref = h.hold.reference_deg
                 errors.setdefault(ref, {}).setdefault(est, []).append(h.error_deg)
                 spread.setdefault(ref, {}).setdefault(est, []).append(h.std_deg)
+    return errors, spread
+
+
+def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
+    ests = _estimates(trials)
+    header = ["reference °", *[estimate_name(e) for e in ests]]
+    errors, spread = _hold_errors(trials, "accuracy", ests)
     if not errors:
         return (
             "Accuracy: no holds with a reference angle (set --ref-angles when recording, "
@@ -206,6 +212,52 @@ def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
         "Accuracy: mean of each hold minus its reference angle ± the std while holding "
         "(degrees), means over trials\n" + _table(header, rows)
     )
+
+
+def _accuracy_restarted(experiment: Experiment, trials: list[TrialResult]) -> str:
+    """The accuracy table of the filters restarted at each hold (the study's procedure), and
+    what the restart adds to the default Kalman configuration's error at each angle."""
+    ests = [e for e in _estimates(trials) if all(e in r.metrics["accuracy_restarted"]
+                                                  for r in trials)]  # fmt: skip
+    title = (
+        "Accuracy, filter restarted at each hold from 0° (the study's procedure; its start-up "
+        "left to the IQR outlier rule): hold mean minus reference ± std (degrees), means over "
+        "trials"
+    )
+    errors, spread = _hold_errors(trials, "accuracy_restarted", ests)
+    if not errors:
+        return title + "\n  no holds with a reference angle"
+    rows = [
+        [f"{ref:g}"]
+        + [
+            f"{_f(_mean(errors[ref].get(e, [])))} ± {_f(_mean(spread[ref].get(e, [])))}"
+            for e in ests
+        ]
+        for ref in sorted(errors)
+    ]
+    text = title + "\n" + _table(["reference °", *[estimate_name(e) for e in ests]], rows)
+    label = _default_kalman(trials[0])
+    if label is None or not all("accuracy" in r.metrics for r in trials):
+        return text
+    continuous, _ = _hold_errors(trials, "accuracy", [label])
+    added = [
+        f"{ref:g}° {_signed(_mean(errors[ref].get(label, [])), _mean(by.get(label, [])))}"
+        for ref, by in sorted(continuous.items())
+        if ref in errors
+    ]
+    return text + f"\n  restarted − continuous, {estimate_name(label)}: " + ", ".join(added)
+
+
+def _default_kalman(trial: TrialResult) -> str | None:
+    """The default Kalman configuration's estimate (else the sweep's first)."""
+    defaults = [label for label, c in zip(trial.labels, trial.configs) if c.is_default]
+    return (defaults or list(trial.labels) or [None])[0]
+
+
+def _signed(restarted: float | None, continuous: float | None) -> str:
+    if restarted is None or continuous is None:
+        return "—"
+    return f"{restarted - continuous:+.3f}"
 
 
 def _steps(experiment: Experiment, trials: list[TrialResult]) -> str:
@@ -282,6 +334,7 @@ _FORMATTERS = {
     "noise": _noise,
     "drift": _drift,
     "accuracy": _accuracy,
+    "accuracy_restarted": _accuracy_restarted,
     "steps": _steps,
     "periodic": _periodic,
     "truth": _truth,
