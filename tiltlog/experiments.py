@@ -23,6 +23,9 @@ class _Facts:
     steps_between_holds: bool = False  # the board moves from one reference angle to the next
     # The study's reported std of each signal (degrees, the mean of its 3 trials), paper §5.
     study_noise_deg: dict[str, float] = field(default_factory=dict)
+    # What the study found where it gave no figure, in its words or close to them (paper §5),
+    # by finding; tiltlog.outputs.study_findings checks tiltlog's trials against each.
+    study_words: dict[str, str] = field(default_factory=dict)
 
 
 class Experiment(str, Enum):
@@ -58,6 +61,11 @@ class Experiment(str, Enum):
     def study_noise_deg(self) -> dict[str, float]:
         """The study's noise figures for this experiment (empty where it reported none)."""
         return dict(_FACTS[self].study_noise_deg)
+
+    @property
+    def study_words(self) -> dict[str, str]:
+        """The study's findings in words (empty where it gave only figures)."""
+        return dict(_FACTS[self].study_words)
 
     @property
     def steps_between_holds(self) -> bool:
@@ -104,16 +112,36 @@ _FACTS = {
     # Noise over the whole series would mix in the moves; each hold's std (noise while holding)
     # is part of the accuracy result.
     Experiment.ANGLES: _Facts(
-        3, "Experiment 3 — fixed angles", ("accuracy", "axis"), steps_between_holds=True
+        3,
+        "Experiment 3 — fixed angles",
+        ("accuracy", "axis"),
+        steps_between_holds=True,
+        # §5.3.2: "the Kalman data drifts further away from the actual data as the angle
+        # increases" (0° to 60°), explained by its re-calibrating at each angle
+        study_words={"error_trend": "grows with the angle"},
     ),
     Experiment.STEPS: _Facts(
         4,
         "Experiment 4 — steps between fixed angles",
         ("steps", "accuracy", "axis"),
         steps_between_holds=True,
+        # §6.4.2: "at every sudden jolt the Kalman's line needs time to recover"
+        study_words={"recovery": "needs time to recover"},
     ),
     Experiment.WHEEL: _Facts(
-        5, "Experiment 5 — rotating wheel", ("periodic", "axis"), unwraps=True
+        5,
+        "Experiment 5 — rotating wheel",
+        ("periodic", "axis"),
+        unwraps=True,
+        # §5.5: the accelerometer's angle "resembles a sine wave", the Kalman filter smooths it
+        # "into almost a perfect sinusoidal curve"; a gyro axis perpendicular to the board
+        # "produced little or no change"
+        study_words={
+            "acc_sine": "resembles a sine wave",
+            "kalman_sine": "almost a perfect sinusoid",
+            "acc_spikes": "many spikes, smoothed out",
+            "gyro_blind": "little or no change",
+        },
     ),
     Experiment.FREE: _Facts(None, "Free recording", ("axis",)),
 }

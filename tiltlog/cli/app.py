@@ -298,6 +298,14 @@ def replay(
             "blocks of configurations this size.",
         ),
     ] = "1G",
+    restart_at_holds: Annotated[
+        bool,
+        typer.Option(
+            "--restart-at-holds",
+            help="Also score accuracy with the filters restarted at each hold from 0° (the "
+            "study's Exp 3 procedure), in a second table.",
+        ),
+    ] = False,
     force: Annotated[
         bool,
         typer.Option(help="Overwrite existing output files, and write outputs larger than 1 GB."),
@@ -317,6 +325,7 @@ def replay(
         metrics=split_names(metrics) if metrics else None,
         score_from_s=from_s,
         memory_budget_bytes=parse_size(memory, "--memory"),
+        restart_at_holds=restart_at_holds,
     )
     check_distinct_outputs({"--output": output, "--csv": csv, "--plot": plot})
     if plot is not None:  # before any work: a figure that cannot be drawn or written
@@ -536,12 +545,23 @@ def demo(
         "tiltlog-demo"
     ),
     trials: Annotated[int, typer.Option(help="Trials per experiment.")] = 3,
+    profile: Annotated[
+        str,
+        typer.Option(
+            help="The simulated bench: study (the study's, fitted to its table) or datasheet "
+            "(the MPU6050's datasheet alone)."
+        ),
+    ] = "study",
+    verbose: Annotated[
+        bool, typer.Option(help="Every table replay makes, before the closing table.")
+    ] = False,
     force: Annotated[bool, typer.Option(help="Overwrite the demo's files in the folder.")] = False,
 ) -> None:
     """The study's five experiments on the simulated device: record, replay, compare."""
     from tiltlog.cli.demo import run_demo
 
-    typer.echo(run_demo(folder, trials=trials, force=force).report())
+    result = run_demo(folder, trials=trials, profile=profile, force=force)
+    typer.echo(result.report(verbose=verbose))
 
 
 # ---- firmware ----

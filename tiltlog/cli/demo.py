@@ -6,6 +6,15 @@ study's own numbers. The folder it names keeps the recordings, a CSV of one tria
 replayed MCAP and a layout (for Foxglove), and the study's figure of each experiment, drawn
 from its trials (tiltlog plot).
 
+It runs on the simulator's ``study`` profile (the study's bench, its environment fitted to the
+study's table) unless told ``--profile datasheet`` (the MPU6050 of its datasheet alone), and says
+which on its first line. Its output is short: the closing table of all five experiments beside
+the study's findings (tiltlog.outputs.study_summary), then its files; ``--verbose`` puts every
+table replay makes, and the noise figures beside the study's, before it.
+
+Exp 3 is replayed with the study's procedure as well (the filter restarted at each hold), so the
+table shows the error against the angle both ways.
+
 Every trial counts whole or not at all: a recording cut short by Ctrl-C or SIGTERM is not kept
 (tiltlog.cli.simulate), and the demo stops there, saying so, rather than compare a part of a
 trial with the study.
@@ -21,10 +30,19 @@ from tiltlog.errors import ConfigError, OutputError, Stopped, Terminated
 from tiltlog.experiments import Experiment
 from tiltlog.outputs.progress import progress
 from tiltlog.outputs.report import format_results
+from tiltlog.outputs.study_findings import study_checks
+from tiltlog.outputs.study_summary import summary_table
 from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
+from tiltlog.sim.profiles import PROFILE_NAMES
 
 DEFAULT_FOLDER = Path("tiltlog-demo")
+DEFAULT_PROFILE = "study"
+# What each profile of tiltlog.sim.profiles is, for the first line (docs/simulator.md)
+PROFILES = {
+    "study": "the study's bench, fitted to the study's table",
+    "datasheet": "the MPU6050 datasheet alone, on a quiet bench",
+}
 
 
 @dataclass(frozen=True)
@@ -35,20 +53,38 @@ class DemoResult:
     replayed: Path
     layout: Path
     figures: tuple[Path, ...]  # one per experiment, of its trials
+    profile: str = DEFAULT_PROFILE
+    trials: int = 3
 
-    def report(self) -> str:
-        lines = [format_results(self.results), "", study_comparison(self.results), ""]
+    def report(self, *, verbose: bool = False) -> str:
+        """The profile line, (verbose: every table and the noise figures,) the closing table,
+        the files."""
+        lines = [profile_line(self.profile), ""]
+        if verbose:
+            lines += [format_results(self.results), "", study_comparison(self.results), ""]
+        checks = study_checks(self.results)
+        lines += [summary_table(checks, profile=self.profile, trials=self.trials), ""]
         lines.append(
-            f"Recordings, {self.csv.name} (for R), {self.replayed.name} and "
-            f"{self.layout.name} (for Foxglove: Layouts → Import from file…) are in "
-            f"{self.folder}/."
+            f"Recordings, {self.csv.name} (for R), {self.replayed.name} and {self.layout.name}"
         )
+        lines.append(f"(for Foxglove: Layouts → Import from file…) are in {self.folder}/.")
         lines.append("Figures: " + ", ".join(p.name for p in self.figures) + ".")
-        lines.append(
-            "Next: tiltlog info FILE · tiltlog replay FILE --q 1e-4:1e-2:9log · "
-            "tiltlog tune FILE… --objective truth"
-        )
+        lines.append("Next: tiltlog info FILE · tiltlog replay FILE --q 1e-4:1e-2:9log ·")
+        lines.append("      tiltlog tune FILE… --objective truth")
         return "\n".join(lines)
+
+
+def profile_line(profile: str) -> str:
+    """The output's first line: the profile, what it is, and the other one."""
+    other = next(p for p in PROFILES if p != profile)
+    default = " (the default)" if other == DEFAULT_PROFILE else ""
+    return f"Profile {profile}: {PROFILES[profile]}; or --profile {other}{default}."
+
+
+def replay_options(experiment: Experiment) -> ReplayOptions:
+    """Exp 3 with the study's procedure as well (its filter restarted at each hold, beside the
+    continuous one); every other experiment with replay's defaults."""
+    return ReplayOptions(restart_at_holds=experiment == Experiment.ANGLES)
 
 
 def study_comparison(results: tuple[TrialResult, ...]) -> str:
@@ -79,6 +115,7 @@ def run_demo(
     folder: Path = DEFAULT_FOLDER,
     *,
     trials: int = 3,
+    profile: str = DEFAULT_PROFILE,
     force: bool = False,
     show_progress: bool | None = None,
 ) -> DemoResult:
@@ -91,6 +128,9 @@ def run_demo(
 
     if trials < 1:
         raise ConfigError(f"--trials must be 1 or more, not {trials}.")
+    if profile not in PROFILE_NAMES:
+        choices = " or ".join(PROFILE_NAMES)
+        raise ConfigError(f"--profile must be {choices}, not {profile!r}.")
     folder = Path(folder)
     _make_folder(folder, force=force)
     show = sys.stderr.isatty() if show_progress is None else show_progress
@@ -101,17 +141,19 @@ def run_demo(
             for experiment in Experiment.study():
                 for trial in range(1, trials + 1):
                     path = folder / f"{experiment}-trial{trial}.mcap"
-                    # A different seed per trial, as three real trials differ. A trial cut
-                    # short raises Stopped and is not kept.
+                    # A different seed per trial, as three real trials differ; the trial
+                    # number places it in the study profile's session (trials back to back
+                    # after power-on). A trial cut short raises Stopped and is not kept.
                     simulate_to_file(
                         experiment.value,
                         path,
-                        options={"seed": str(trial)},
+                        options={"seed": str(trial), "profile": profile, "trial": str(trial)},
                         force=True,
                         trial=trial,
                         note="tiltlog demo",
                     )
-                    replayed = replay_recording(prepare(open_recording(path)), ReplayOptions())
+                    inputs = prepare(open_recording(path))
+                    replayed = replay_recording(inputs, replay_options(experiment))
                     results.append(replayed)
                     step()
         csv = folder / "static-trial1.csv"
@@ -141,7 +183,9 @@ def run_demo(
             f"The demo cannot write in {folder} ({err.strerror or err}); give --folder a "
             "folder you can write to."
         ) from err
-    return DemoResult(folder, tuple(results), csv, replayed_path, layout, tuple(figures))
+    return DemoResult(
+        folder, tuple(results), csv, replayed_path, layout, tuple(figures), profile, trials
+    )
 
 
 def _make_folder(folder: Path, *, force: bool) -> None:
