@@ -191,11 +191,13 @@ def test_steps_rise_settle_and_the_kalman_tracks_the_truth_closely(sim):
                    for e in ("acc", "kalman")}  # fmt: skip
     assert mean_settle["kalman"] < mean_settle["acc"]
     # Lag at the 50 % point against the truth: the accelerometer angle is behind by the DLPF's
-    # delay (3.6 ms at 44 Hz) and the sample's age in the registers. The Kalman follows the
-    # gyro, which is integrated with the rate at the END of each 10 ms interval (half a period
+    # delay (3.6 ms at 44 Hz) and the sample's age in the registers, less what interpolating
+    # between 10 ms samples makes of it: how much depends on where the move falls between two
+    # samples (the motion starts when the board's boot ends). The Kalman follows the gyro,
+    # which is integrated with the rate at the END of each 10 ms interval (half a period
     # early), cancelling that delay: it is within a millisecond of the truth, not behind it.
     for s in steps["acc"]:
-        assert 0.001 < s.lag_s < 0.008, s
+        assert 0.0 < s.lag_s < 0.008, s
     for s in steps["kalman"]:
         assert abs(s.lag_s) < 0.001, s
     truth = result.metrics["truth"]
