@@ -50,7 +50,11 @@ def batches(device, samples: int) -> list:
         "sim://static?rate=500&faults=unplug:1.5",
     ],
 )
-def test_the_same_batches_as_the_device_in_this_process(url):
+def test_the_same_bytes_as_the_device_in_this_process(url):
+    """The same bytes, and the same failure where the port fails. The batches themselves may
+    be cut differently: the host takes every batch the child has already sent at once (at
+    100 Hz a slice of the child's is 1.3 KB, less than a recorder's batch: taken one at a time
+    they held the recorder to its 50 ms batch wait, five times real time)."""
     here = SimulatedDevice(parse_sim_url(url))
     ahead = AheadDevice(url, timeout=0)
     try:
@@ -60,8 +64,14 @@ def test_the_same_batches_as_the_device_in_this_process(url):
         got = batches(ahead, 3000)
     finally:
         ahead.close()
-    assert got == want
-    assert len(want) > 3
+    failed = [b for b in want if isinstance(b, tuple)]
+    assert [b for b in got if isinstance(b, tuple)] == failed
+    stream = b"".join(b for b in want if isinstance(b, bytes))
+    other = b"".join(b for b in got if isinstance(b, bytes))
+    # each stops at the batch that brings its 3000th sample: the shorter is the other's start
+    common = min(len(stream), len(other))
+    assert other[:common] == stream[:common]
+    assert len(want) > 3 and common > 10_000
 
 
 def test_sim_ports_run_ahead_only_when_asked():

@@ -35,6 +35,7 @@ import time
 from serial import SerialException
 
 READ_CHUNK = 65536  # the largest read the recorder makes (tiltlog.record.READ_CHUNK)
+DRAIN_BYTES = 65536  # the most in_waiting gathers from batches the child already sent
 _READY, _DATA, _IDLE, _ERROR = b"R", b"D", b"I", b"E"
 _CLOSE_WAIT_S = 2.0
 
@@ -120,6 +121,7 @@ class AheadDevice:
             self._noticed_a_dead_board()
             if not self._buffer and not self._idle:
                 self._receive()
+            self._drain()
             if not self._buffer and self._error is not None:
                 raise self._error
             return len(self._buffer)
@@ -164,7 +166,7 @@ class AheadDevice:
                 return
             kind, body = message[:1], message[1:]
             if kind == _DATA:
-                self._buffer = body
+                self._buffer += body
             elif kind == _IDLE:
                 if struct.unpack("<Q", body)[0] < self._writes:
                     continue  # it went idle before our latest write reached it
@@ -172,6 +174,18 @@ class AheadDevice:
             else:
                 self._error = pickle.loads(body)
             return
+
+    def _drain(self) -> None:
+        """Every batch the child has already sent, up to DRAIN_BYTES: the child runs ahead a
+        slice of virtual time at a time (0.25 s, 1.3 KB at 100 Hz), and a recorder that found
+        fewer than its batch's bytes waiting would wait for more that are already here."""
+        while (
+            not self._idle
+            and self._error is None
+            and len(self._buffer) < DRAIN_BYTES
+            and self._conn.poll(0)
+        ):
+            self._receive()
 
     def close(self) -> None:
         try:
