@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/fit_study_profile.py            # fit, then print the table
     .venv/bin/python scripts/fit_study_profile.py --check    # the table at the stored values
+    .venv/bin/python scripts/fit_study_profile.py --board    # the same from the simulated board
 
 Three values of tiltlog.sim.profiles are fitted, to six numbers (acc, gyro and Kalman std of
 Exp 1 and Exp 2, each the mean of three trials): the vibration's RMS (it sets the Kalman's
@@ -24,7 +25,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import tempfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -95,22 +98,68 @@ def table(values: tuple[float, float, float], triples: range) -> np.ndarray:
     return np.array(rows)
 
 
+def board_trial(job: tuple[int, int, int, str]) -> tuple[float, float, float]:
+    """(acc, gyro, Kalman) IQR std of one trial recorded from the simulated board and replayed
+    as the demo does it (the whole path: firmware, wire, recorder, replay)."""
+    from tiltlog.cli.simulate import simulate_to_file
+    from tiltlog.recording.reader import open_recording
+    from tiltlog.replay import ReplayOptions, prepare, replay_recording
+
+    experiment, trial, seed, folder = job
+    scenario = "static" if experiment == 1 else "long"
+    path = Path(folder) / f"{scenario}-{seed}.mcap"
+    options = {"seed": str(seed), "profile": "study", "trial": str(trial)}
+    simulate_to_file(scenario, path, options=options, force=True, trial=trial)
+    result = replay_recording(prepare(open_recording(path)), ReplayOptions())
+    path.unlink()
+    return tuple(result.metrics["noise"][k].std_iqr for k in ("acc", "gyro", "kalman"))
+
+
+def board_table(triples: range, jobs: int) -> np.ndarray:
+    """table() from the simulated board itself, at the values stored in tiltlog.sim.profiles."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with tempfile.TemporaryDirectory() as folder:
+        work = [(e, k, 3 * j + k, folder) for j in triples for e in (1, 2) for k in (1, 2, 3)]
+        with ProcessPoolExecutor(jobs) as pool:
+            figures = list(pool.map(board_trial, work))
+    rows = np.array(figures).reshape(len(triples), 2, 3, 3).mean(axis=2)  # trials' mean
+    return rows.reshape(len(triples), 6)
+
+
+def residuals(values: tuple[float, float, float], triples: range) -> np.ndarray:
+    """log(model mean / study) of the six figures: what the fit makes small."""
+    return np.log(table(values, triples).mean(axis=0) / np.array(STUDY))
+
+
+def newton_step(values: tuple[float, float, float], triples: range) -> np.ndarray:
+    """The relative change of each value one Gauss-Newton step of the fit would make from
+    ``values`` (a forward-difference Jacobian, 5 % steps): near zero at the fit's optimum."""
+    x = np.log(values)
+    base = residuals(values, triples)
+    jacobian = np.empty((base.size, x.size))
+    for i in range(x.size):
+        moved = x.copy()
+        moved[i] += 0.05
+        jacobian[:, i] = (residuals(tuple(np.exp(moved)), triples) - base) / 0.05
+    step, *_ = np.linalg.lstsq(jacobian, -base, rcond=None)
+    return np.expm1(step)
+
+
 def fit(triples: range, start: tuple[float, float, float]) -> tuple[float, float, float]:
     """Least squares on log(model mean / study) of the six figures."""
     from scipy.optimize import least_squares  # scipy: a declared dependency (tune)
 
-    def residuals(x):
-        means = table(tuple(np.exp(x)), triples).mean(axis=0)
+    def cost(x):
         print("  trying", " ".join(f"{v:.5g}" for v in np.exp(x)), flush=True)
-        return np.log(means / np.array(STUDY))
+        return residuals(tuple(np.exp(x)), triples)
 
-    found = least_squares(residuals, np.log(start), diff_step=0.05, xtol=1e-3, max_nfev=16)
+    found = least_squares(cost, np.log(start), diff_step=0.05, xtol=1e-3, max_nfev=16)
     return tuple(float(v) for v in np.exp(found.x))
 
 
-def report(values: tuple[float, float, float], triples: range) -> int:
-    """Print the table for these values; the number of seed triples with all six in range."""
-    rows = table(values, triples)
+def report(rows: np.ndarray) -> int:
+    """Print the table of these rows; the number of seed triples with all six in range."""
     ratio = rows / np.array(STUDY)
     inside = np.all(np.abs(ratio - 1.0) <= TOLERANCE, axis=1)
     print(f"{'':<14}{'study':>8}{'triple 0':>10}{'mean':>8}{'min':>8}{'max':>8}{'in ±20 %':>10}")
@@ -133,6 +182,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only the table at the stored values")
     parser.add_argument("--triples", type=int, default=6, help="seed triples to fit and show")
+    parser.add_argument(
+        "--board",
+        action="store_true",
+        help="the table from the simulated board itself (recorded and replayed), stored values",
+    )
+    parser.add_argument("--jobs", type=int, default=2, help="processes for --board")
     args = parser.parse_args(argv)
     triples = range(args.triples)
     stored = (
@@ -140,6 +195,10 @@ def main(argv: list[str] | None = None) -> int:
         profiles.STUDY_GYRO_TEMPCO_DPS_PER_C,
         profiles.STUDY_WARMUP_TAU_S,
     )
+    if args.board:
+        print("from the simulated board, recorded and replayed, at the stored values:")
+        report(board_table(triples, args.jobs))
+        return 0
     values = stored
     if not args.check:
         values = fit(triples, stored)
@@ -147,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         print("stored:  vibration %.5f g RMS, tempco %.4f °/s/°C, warm-up tau %.1f s" % stored)
         off = max(abs(math.log(v / s)) for v, s in zip(values, stored))
         print(f"largest difference from the stored values: {math.expm1(off):.1%}")
-    report(values, triples)
+    report(table(values, triples))
     return 0
 
 

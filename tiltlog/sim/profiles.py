@@ -19,6 +19,13 @@ from tiltlog.sim.sensor_model import SensorParams
 
 PROFILE_NAMES = ("datasheet", "study")
 DEFAULT_PROFILE = "datasheet"
+#: What each profile is, in a few words (the demo's first line says it).
+PROFILE_SUMMARY: Mapping[str, str] = MappingProxyType(
+    {
+        "study": "the study's bench, fitted to the study's table",
+        "datasheet": "the MPU6050 datasheet alone, on a quiet bench",
+    }
+)
 
 #: Scenario options whose default the study profile changes, per scenario (text, as in a URL).
 STUDY_OPTION_DEFAULTS: Mapping[str, Mapping[str, str]] = MappingProxyType(
@@ -45,17 +52,19 @@ def option_defaults(profile: str, scenario: str) -> Mapping[str, str]:
 # -- the study's bench (fitted by scripts/fit_study_profile.py; sources in docs/simulator.md) ---
 
 #: Fitted: RMS horizontal vibration reaching the accelerometer, g (a band around 100 Hz).
-STUDY_VIBRATION_G = 0.0026
+STUDY_VIBRATION_G = 0.00251
+#: Chosen: that many tones in the band (fewer make the Kalman's std vary more between trials).
+STUDY_VIBRATION_TONES = 48
 #: Assumed: the die (and the board around it) warms by this much after power-on, °C ...
 STUDY_WARMUP_C = 3.0
 #: ... fitted: with this time constant, s ...
-STUDY_WARMUP_TAU_S = 90.0
+STUDY_WARMUP_TAU_S = 101.9
 #: ... fitted: moving the gyro's zero-rate output by this much per °C (datasheet: up to 0.16).
-STUDY_GYRO_TEMPCO_DPS_PER_C = 0.07
+STUDY_GYRO_TEMPCO_DPS_PER_C = 0.0601
 #: Chosen: a smaller bias random walk than the datasheet profile's guess.
 STUDY_GYRO_BIAS_WALK = 0.0001
 #: Assumed: the study's program averaged this many gyro reads, 1 ms apart, at start-up.
-STUDY_CALIB_SAMPLES = 4000
+STUDY_CALIB_SAMPLES = 8000
 
 
 @dataclass(frozen=True)
@@ -108,7 +117,11 @@ def profile(name: str) -> Profile:
             gyro_offset_tempco_dps_per_c=STUDY_GYRO_TEMPCO_DPS_PER_C,
             gyro_bias_walk_dps_per_sqrt_s=STUDY_GYRO_BIAS_WALK,
         )
-        bench = Bench(vibration_h_g=STUDY_VIBRATION_G, vibration_v_g=STUDY_VIBRATION_G)
+        bench = Bench(
+            vibration_h_g=STUDY_VIBRATION_G,
+            vibration_v_g=STUDY_VIBRATION_G,
+            vibration_tones=STUDY_VIBRATION_TONES,
+        )
         firmware = MappingProxyType({"calib_samples": STUDY_CALIB_SAMPLES})
         return Profile("study", params, bench, firmware, STUDY_SESSION)
     if name == "datasheet":
