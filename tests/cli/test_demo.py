@@ -96,13 +96,18 @@ def test_its_output_fits_two_screens_and_puts_all_five_experiments_in_one_table(
     rows = _table_rows(stdout)
     assert {number for number, _ in rows} == {1, 2, 3, 4, 5}
     for number, finding in [(1, "acc std °"), (2, "gyro std 120 s > 30 s"),
-                            (3, "… not restarted"), (4, "Kalman settling > 0.3 s"),
+                            (3, "restart adds to error"), (4, "Kalman settling > 0.3 s"),
                             (5, "gyro ±z (⊥ board)")]:  # fmt: skip
         assert (number, finding) in rows
-    # Exp 3 both ways: the study's procedure (restarted at each hold) and the continuous filter
-    for finding in ("Kalman error, restarted", "… not restarted"):
-        values = rows[(3, finding)].removesuffix(" °").split()
-        assert len(values) == 4 and all(abs(float(v)) < 2 for v in values)  # 0, 30, 45, 60°
+    # Exp 3 both ways: the study's procedure (restarted at each hold) and the continuous filter,
+    # and what the restart adds: the first minus the second, angle by angle
+    errors = {}
+    for finding in ("restart adds to error", "… error, restarted", "… error, not restarted"):
+        values = [float(v) for v in rows[(3, finding)].removesuffix(" °").split()]
+        assert len(values) == 4 and all(abs(v) < 2 for v in values)  # 0, 30, 45, 60°
+        errors[finding] = values
+    for added, restarted, continuous in zip(*errors.values()):
+        assert added == pytest.approx(restarted - continuous, abs=0.011)  # each rounded to 0.01
 
 
 def test_verbose_puts_every_table_and_the_noise_figures_before_the_closing_table(datasheet_demo):
@@ -127,7 +132,7 @@ def test_verbose_puts_every_table_and_the_noise_figures_before_the_closing_table
     table = [line.split() for line in lines[at + 3 : at + 7]]
     assert [row[0] for row in table] == ["0", "30", "45", "60"]
     errors = [float(row[-3]) for row in table]  # "0.181 ± 0.029": the mean error
-    assert [float(v) for v in rows[(3, "… not restarted")].removesuffix(" °").split()] == (
+    assert [float(v) for v in rows[(3, "… error, not restarted")].removesuffix(" °").split()] == (
         pytest.approx(errors, abs=0.0051)  # the closing table rounds to 2 decimals
     )
 

@@ -312,15 +312,15 @@ def test_exp5_agrees_with_a_sine_like_acc_a_near_perfect_smoother_kalman_and_a_b
     assert acc.tiltlog == f"{acc.figures['share']:.2f} (≥ 0.9)"
     assert kalman.agrees is True and kalman.figures["share"] == pytest.approx(50 / 50.09, abs=0.002)
     assert kalman.figures["share"] == pytest.approx(_share_per_swing(trial, "kalman"), abs=0.002)
-    assert kalman.tiltlog == f"{kalman.figures['share']:.2f} (≥ 0.98)"
-    assert spikes.what == "spikes: acc/Kalman roughness"
+    assert kalman.tiltlog == f"{kalman.figures['share']:.2f} (≥ 0.95)"
+    assert spikes.what == "acc/Kalman roughness"
     assert spikes.study == "many spikes, smoothed out" and spikes.agrees is True
     rough = spikes.figures
     assert rough["acc"] == pytest.approx(_expected_roughness(2.0), rel=0.05)
     assert rough["kalman"] == pytest.approx(_expected_roughness(0.3), rel=0.05)
     assert rough["ratio"] == pytest.approx(rough["acc"] / rough["kalman"])
     assert rough["ratio"] == pytest.approx(2.0 / 0.3, rel=0.07)
-    assert spikes.tiltlog == f"{rough['acc']:.3f}/{rough['kalman']:.3f} ° (×{rough['ratio']:.0f})"
+    assert spikes.tiltlog == f"{rough['acc']:.3f}/{rough['kalman']:.3f} ° (×{rough['ratio']:.3g})"
     assert gyro.what == "gyro ±z (⊥ board)" and gyro.study == "little or no change"
     assert gyro.agrees is True and gyro.figures == {"score": 0.02}
 
@@ -342,10 +342,10 @@ def test_exp5_agrees_with_an_accelerometer_whose_spikes_the_kalman_smooths_out()
 
 
 def test_exp5_disagrees_with_a_noisy_kalman_a_noise_like_acc_or_a_z_axis_that_sees():
-    # Kalman σ 1.5 → 50 / 52.25 = 0.957 < 0.98
-    acc, kalman, _, _ = _checks([_wheel(2.0, 1.5)], Experiment.WHEEL)
+    # Kalman σ 2 → 50 / 54 = 0.926 < 0.95
+    acc, kalman, _, _ = _checks([_wheel(2.0, 2.0)], Experiment.WHEEL)
     assert acc.agrees is True and kalman.agrees is False
-    assert kalman.figures["share"] == pytest.approx(_expected_share(1.5), abs=0.005)
+    assert kalman.figures["share"] == pytest.approx(_expected_share(2.0), abs=0.005)
     # acc σ 3 → 50 / 59 = 0.847 < 0.9
     noisy = _wheel(3.0, 0.3)
     acc, kalman, _, _ = _checks([noisy], Experiment.WHEEL)
@@ -367,11 +367,15 @@ def test_exp5_disagrees_when_the_kalman_is_not_five_times_smoother():
     assert spikes.figures["ratio"] < sf.SMOOTHER == 5.0
 
 
-def test_exp5_kalman_must_be_more_sine_like_than_the_accelerometer():
-    # both near-perfect, the Kalman a little less so: not the study's smoothing (nor smoother)
-    _, kalman, spikes, _ = _checks([_wheel(0.1, 0.3)], Experiment.WHEEL)
+def test_exp5_kalman_must_be_about_as_sine_like_as_the_accelerometer():
+    # acc σ 0.1 (0.9998), Kalman σ 1.4 (50 / 51.96 = 0.962): above 0.95, but more than
+    # SINE_MARGIN below the accelerometer's: not the study's smoothing (nor smoother)
+    _, kalman, spikes, _ = _checks([_wheel(0.1, 1.4)], Experiment.WHEEL)
     assert kalman.figures["share"] >= sf.NEAR_PERFECT_SINE and kalman.agrees is False
     assert spikes.agrees is False and spikes.figures["ratio"] < 1
+    # within the margin of the accelerometer's, it agrees: σ 0.1 and 0.3 (0.998)
+    _, kalman, _, _ = _checks([_wheel(0.1, 0.3)], Experiment.WHEEL)
+    assert kalman.agrees is True
 
 
 def test_exp5_figures_are_the_mean_of_the_trials_and_the_ratio_that_of_the_means():
@@ -398,17 +402,19 @@ def test_exp5_a_wheel_that_only_turns_does_not_rock_as_the_studys_did():
     t = trial.t
     turning = 180.0 * t + 30.0
     trial.estimates.update(acc=turning + 0.2, kalman=turning)
-    acc, kalman, _ = _checks([trial], Experiment.WHEEL)
+    acc, kalman, spikes, _ = _checks([trial], Experiment.WHEEL)
     assert (acc.tiltlog, acc.agrees) == ("rocks < 2 cycles", False)
     assert (kalman.tiltlog, kalman.agrees) == ("rocks < 2 cycles", False)
+    assert (spikes.tiltlog, spikes.agrees) == ("rocks < 2 cycles", False)
 
 
 def test_exp5_without_the_kalman_series_says_it_was_not_measured():
     trial = _wheel(5.0, 1.0)
     del trial.estimates["kalman"]
-    acc, kalman, gyro = _checks([trial], Experiment.WHEEL)
+    acc, kalman, spikes, gyro = _checks([trial], Experiment.WHEEL)
     assert (acc.tiltlog, acc.agrees) == ("not measured", None)
     assert (kalman.tiltlog, kalman.agrees) == ("not measured", None)
+    assert (spikes.tiltlog, spikes.agrees) == ("not measured", None)
     assert gyro.agrees is True
 
 

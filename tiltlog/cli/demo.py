@@ -34,15 +34,10 @@ from tiltlog.outputs.study_findings import study_checks
 from tiltlog.outputs.study_summary import summary_table
 from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayOptions, TrialResult, prepare, replay_recording
-from tiltlog.sim.profiles import PROFILE_NAMES
+from tiltlog.sim.profiles import PROFILE_NAMES, PROFILE_SUMMARY
 
 DEFAULT_FOLDER = Path("tiltlog-demo")
-DEFAULT_PROFILE = "study"
-# What each profile of tiltlog.sim.profiles is, for the first line (docs/simulator.md)
-PROFILES = {
-    "study": "the study's bench, fitted to the study's table",
-    "datasheet": "the MPU6050 datasheet alone, on a quiet bench",
-}
+DEFAULT_PROFILE = "study"  # the demo's; the simulator's own default is datasheet
 
 
 @dataclass(frozen=True)
@@ -67,7 +62,8 @@ class DemoResult:
         lines.append(
             f"Recordings, {self.csv.name} (for R), {self.replayed.name} and {self.layout.name}"
         )
-        lines.append(f"(for Foxglove: Layouts → Import from file…) are in {self.folder}/.")
+        lines.append("(for Foxglove: Layouts → Import from file…) are in")
+        lines.append(f"{self.folder}/.")  # a line of its own: a folder's path can be long
         lines.append("Figures: " + ", ".join(p.name for p in self.figures) + ".")
         lines.append("Next: tiltlog info FILE · tiltlog replay FILE --q 1e-4:1e-2:9log ·")
         lines.append("      tiltlog tune FILE… --objective truth")
@@ -76,9 +72,9 @@ class DemoResult:
 
 def profile_line(profile: str) -> str:
     """The output's first line: the profile, what it is, and the other one."""
-    other = next(p for p in PROFILES if p != profile)
+    other = next(p for p in PROFILE_NAMES if p != profile)
     default = " (the default)" if other == DEFAULT_PROFILE else ""
-    return f"Profile {profile}: {PROFILES[profile]}; or --profile {other}{default}."
+    return f"Profile {profile}: {PROFILE_SUMMARY[profile]}; or --profile {other}{default}."
 
 
 def replay_options(experiment: Experiment) -> ReplayOptions:

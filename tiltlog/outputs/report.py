@@ -200,7 +200,16 @@ def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
             "Accuracy: no holds with a reference angle (set --ref-angles when recording, "
             "or mark reference angles with the digit keys)"
         )
-    rows = [
+    rows = _accuracy_rows(errors, spread, ests)
+    return (
+        "Accuracy: mean of each hold minus its reference angle ± the std while holding "
+        "(degrees), means over trials\n" + _table(header, rows)
+    )
+
+
+def _accuracy_rows(errors: dict, spread: dict, ests: list[str]) -> list[list[str]]:
+    """One row per reference angle: each estimate's mean error ± its std while holding."""
+    return [
         [f"{ref:g}"]
         + [
             f"{_f(_mean(errors[ref].get(e, [])))} ± {_f(_mean(spread[ref].get(e, [])))}"
@@ -208,10 +217,6 @@ def _accuracy(experiment: Experiment, trials: list[TrialResult]) -> str:
         ]
         for ref in sorted(errors)
     ]
-    return (
-        "Accuracy: mean of each hold minus its reference angle ± the std while holding "
-        "(degrees), means over trials\n" + _table(header, rows)
-    )
 
 
 def _accuracy_restarted(experiment: Experiment, trials: list[TrialResult]) -> str:
@@ -227,14 +232,7 @@ def _accuracy_restarted(experiment: Experiment, trials: list[TrialResult]) -> st
     errors, spread = _hold_errors(trials, "accuracy_restarted", ests)
     if not errors:
         return title + "\n  no holds with a reference angle"
-    rows = [
-        [f"{ref:g}"]
-        + [
-            f"{_f(_mean(errors[ref].get(e, [])))} ± {_f(_mean(spread[ref].get(e, [])))}"
-            for e in ests
-        ]
-        for ref in sorted(errors)
-    ]
+    rows = _accuracy_rows(errors, spread, ests)
     text = title + "\n" + _table(["reference °", *[estimate_name(e) for e in ests]], rows)
     label = _default_kalman(trials[0])
     if label is None or not all("accuracy" in r.metrics for r in trials):

@@ -42,8 +42,10 @@ FIGURE_TOLERANCE = 0.20
 RECOVERY_S = 0.3
 #: "Resembles a sine wave": a sinusoid explains at least this share of each swing's variance.
 SINE_LIKE = 0.9
-#: "Almost a perfect sinusoid": at least this share, and not less than the accelerometer's.
-NEAR_PERFECT_SINE = 0.98
+#: "Almost a perfect sinusoid": at least this share (a swing that dies away within its period
+#: is not a perfect sinusoid itself), and no less than the accelerometer's, less ``SINE_MARGIN``.
+NEAR_PERFECT_SINE = 0.95
+SINE_MARGIN = 0.01
 #: "Many instances of spikes" that the Kalman "smooths out": the accelerometer's angle at least
 #: this many times rougher (RMS second difference) than the Kalman's where the wheel rocks.
 SMOOTHER = 5.0
@@ -275,7 +277,9 @@ def wheel_checks(trials: Sequence[TrialResult]) -> list[Check]:
         checks = [
             Check(Experiment.WHEEL, "acc angle, sine R²", words["acc_sine"], text, agrees),
             Check(Experiment.WHEEL, "Kalman angle, sine R²", words["kalman_sine"], text, agrees),
-        ]
+            Check(Experiment.WHEEL, "acc/Kalman roughness", words["acc_spikes"], text,
+                  agrees),
+        ]  # fmt: skip
     else:
         acc, kalman, acc_rough, kalman_rough = (
             float(np.mean([f[i] for f in fits])) for i in range(4)
@@ -289,13 +293,13 @@ def wheel_checks(trials: Sequence[TrialResult]) -> list[Check]:
                 words["kalman_sine"],
                 kalman,
                 NEAR_PERFECT_SINE,
-                kalman >= acc,
+                kalman >= acc - SINE_MARGIN,
             ),
             Check(
                 Experiment.WHEEL,
-                "spikes: acc/Kalman roughness",
+                "acc/Kalman roughness",
                 words["acc_spikes"],
-                f"{acc_rough:.3f}/{kalman_rough:.3f} ° (×{smoother:.0f})",
+                f"{acc_rough:.3f}/{kalman_rough:.3f} ° (×{smoother:.3g})",
                 smoother >= SMOOTHER,
                 {"acc": acc_rough, "kalman": kalman_rough, "ratio": smoother},
             ),

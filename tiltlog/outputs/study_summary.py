@@ -13,6 +13,7 @@ from tiltlog.outputs.study_findings import (
     FIGURE_TOLERANCE,
     NEAR_PERFECT_SINE,
     SINE_LIKE,
+    SMOOTHER,
     Check,
 )
 
@@ -43,9 +44,10 @@ def summary_table(checks: Sequence[Check], *, profile: str, trials: int) -> str:
         f"{agreed} of {len(judged)} findings agree. std: IQR outliers out, mean of trials, "
         f"agrees within ±{100 * FIGURE_TOLERANCE:.0f} %. Kalman error: each hold's mean minus "
         f"its reference{at}, mean of trials; restarted: the study's procedure, the filter "
-        "started afresh at each hold. Settling: into ±0.5°, from the step's start. Sine R²: the "
-        f"share of the angle's variance a sinusoid explains (acc ≥ {SINE_LIKE:g}, Kalman ≥ "
-        f"{NEAR_PERFECT_SINE:g})."
+        "started afresh at each hold; judged: what the restart adds. Settling: into ±0.5°, from "
+        "the step's start. Sine R²: the share of each swing's variance a sinusoid explains "
+        f"(acc ≥ {SINE_LIKE:g}, Kalman ≥ {NEAR_PERFECT_SINE:g}); roughness: RMS of the second "
+        f"difference, acc's ≥ {SMOOTHER:g}× the Kalman's."
     )
     lines += textwrap.wrap(rules, WIDTH, initial_indent="  ", subsequent_indent="  ")
     return "\n".join(lines)
