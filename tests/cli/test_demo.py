@@ -152,7 +152,7 @@ def test_it_leaves_the_recordings_a_csv_and_a_replayed_mcap_foxglove_opens(demo)
     report = check_mcap(folder / "wheel-trial1-replay.mcap")
     topics = {c["topic"] for c in report["channels"]}
     assert "/replay/kalman" in topics and "/tilt" in topics
-    assert f"are in {folder}/." in stdout
+    assert f"are in\n{folder}/." in stdout  # the folder on a line of its own
 
 
 def test_it_ends_by_naming_its_figures_and_its_layout(demo):
