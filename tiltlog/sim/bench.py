@@ -40,10 +40,6 @@ class Bench:
     vibration_hz: float = 100.0  # centre of the band
     vibration_band_hz: float = 1.0  # width of the band the tones are drawn from
     vibration_tones: int = 12
-    #: The room's air temperature cycling (a thermostat, a draft), peak °C and period s: the die
-    #: follows it, and the gyro's zero-rate output with it.
-    room_swing_c: float = 0.0
-    room_period_s: float = 600.0
     #: Seconds the board had been powered when this trial's program started (warm-up clock).
     power_on_s: float = 0.0
 

@@ -1,11 +1,11 @@
 """The simulator's profiles: which bench the simulated board sits on.
 
-``datasheet`` is the MPU6050 of its datasheet on a quiet, already warm bench: the model as it
-was before profiles existed, and still the default of every scenario. ``study`` is the bench
-of the study (paper.md): its environment fitted to the study's table (scripts/fit_study_profile.py
-reproduces the fit). A profile sets the sensor's parameters, the environment's, the firmware
-settings of the board the study ran, and defaults for scenario options; an option given
-explicitly always wins.
+``datasheet`` is the MPU6050 of its datasheet on a quiet bench, each trial starting at
+power-on: the model as it was before profiles existed, and still the default of every
+scenario. ``study`` is the bench of the study (paper.md): its environment fitted to the study's
+table (scripts/fit_study_profile.py reproduces the fit). A profile sets the sensor's
+parameters, the environment's, the firmware settings of the board the study ran, and defaults
+for scenario options; an option given explicitly always wins.
 """
 
 from __future__ import annotations

@@ -194,16 +194,10 @@ class SensorModel:
         """The die's temperature ``t_s`` seconds after this trial's boot: it has been warming
         since the board was powered, ``bench.power_on_s`` before."""
         p = self.params
-        bench = self.bench
-        since_power_on = t_s + bench.power_on_s
-        temp = p.ambient_temp_c + p.self_heating_c * (
+        since_power_on = t_s + self.bench.power_on_s
+        return p.ambient_temp_c + p.self_heating_c * (
             1.0 - np.exp(-since_power_on / p.self_heating_tau_s)
         )
-        if bench.room_swing_c:
-            temp = temp + bench.room_swing_c * np.sin(
-                2.0 * math.pi * since_power_on / bench.room_period_s
-            )
-        return temp
 
     def ideal(self, t_s: np.ndarray) -> np.ndarray:
         """Noise-free, unfiltered channels at times ``t_s``: shape (n, 7), sensor frame."""
