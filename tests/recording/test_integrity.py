@@ -272,8 +272,9 @@ def test_info_counts_the_samples_replay_loads_and_a_cut_file_says_it_was_cut(cle
 
 def test_a_simulated_file_closes_its_chunks_by_device_time(clean):
     """At full speed a wall second holds many device seconds: each chunk of samples still
-    holds about one device second (closed after the read that crosses it), so a cut loses
-    about a second, not the file."""
+    holds about one device second (closed after the read that crosses it, which at full speed
+    brings up to the recorder's 2 KB batch and one more slice of the board's, 0.65 s at
+    100 Hz: tiltlog.sim.ahead), so a cut loses about a second, not the file."""
     rec = open_recording(clean.path)
     frames = rec.scan.channel_ids([layout.FRAMES.topic])
     spans = []
@@ -287,7 +288,7 @@ def test_a_simulated_file_closes_its_chunks_by_device_time(clean):
             spans.append((times[-1] - times[0]) / 1e9 if len(times) else 0.0)
     duration = clean.samples.device_time_ns[-1] / 1e9
     assert len(spans) >= duration - 1
-    assert max(spans) <= layout.FLUSH_INTERVAL_S + 0.25
+    assert max(spans) <= layout.FLUSH_INTERVAL_S + 0.7
 
 
 @pytest.mark.parametrize("command", ["info", "replay", "export", "tune"])
@@ -302,7 +303,9 @@ def test_commands_on_a_damaged_file_state_the_loss_and_exit_normally(clean, tmp_
         "info": [],
         "replay": [],
         "export": ["--csv", str(tmp_path / "out.csv")],
-        "tune": ["--no-refine"],
+        # tune: a settling bound loose enough that the lost samples (wherever the damaged
+        # chunk falls among the steps) cannot leave it without a configuration
+        "tune": ["--no-refine", "--max-settling", "3"],
     }[command]
     done = run(command, str(path), *args)
     assert done.returncode == 0, done.stderr

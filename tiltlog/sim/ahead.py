@@ -35,7 +35,11 @@ import time
 from serial import SerialException
 
 READ_CHUNK = 65536  # the largest read the recorder makes (tiltlog.record.READ_CHUNK)
-DRAIN_BYTES = 65536  # the most in_waiting gathers from batches the child already sent
+# in_waiting gathers the batches the child already sent until this many bytes wait: the
+# recorder's own batch (tiltlog.record.BATCH_BYTES), so it does not wait for more, and no more,
+# so that a batch still spans well under a device second at 100 Hz (the recorder closes chunks
+# and writes /link at the device seconds a batch crosses).
+DRAIN_BYTES = 2048
 _READY, _DATA, _IDLE, _ERROR = b"R", b"D", b"I", b"E"
 _CLOSE_WAIT_S = 2.0
 
@@ -119,7 +123,7 @@ class AheadDevice:
     def in_waiting(self) -> int:
         with self._lock:
             self._noticed_a_dead_board()
-            if not self._buffer and not self._idle:
+            if not self._buffer and not self._idle and self._error is None:
                 self._receive()
             self._drain()
             if not self._buffer and self._error is not None:
@@ -131,7 +135,7 @@ class AheadDevice:
             return b""
         with self._lock:
             self._noticed_a_dead_board()
-            if not self._buffer and not self._idle:
+            if not self._buffer and not self._idle and self._error is None:
                 self._receive()
             if not self._buffer:
                 if self._error is not None:
@@ -176,8 +180,8 @@ class AheadDevice:
             return
 
     def _drain(self) -> None:
-        """Every batch the child has already sent, up to DRAIN_BYTES: the child runs ahead a
-        slice of virtual time at a time (0.25 s, 1.3 KB at 100 Hz), and a recorder that found
+        """The batches the child has already sent, until DRAIN_BYTES wait: the child runs ahead
+        a slice of virtual time at a time (0.25 s, 1.3 KB at 100 Hz), and a recorder that found
         fewer than its batch's bytes waiting would wait for more that are already here."""
         while (
             not self._idle
