@@ -188,8 +188,9 @@ def test_a_recording_that_never_holds_still_is_refused_for_noise(sim):
 def test_refinement_finds_the_optimum_between_grid_points(sim):
     """Four grid points, none of them within 0.05°: the optimiser finds the off-grid optimum.
     A brute-force search of these two recordings (0.05-decade steps of Q_angle/R and Q_bias/R
-    from 1e-2 to 1e2, 6561 configurations, `tune(..., refine=False)`) found 0.04315° at most
-    0.300 s as its best (with the motion timed from the end of the board's boot)."""
+    from 1e-2 to 1e2, 6561 configurations, `tune(..., refine=False)`) found 0.04620° at most
+    0.300 s as its best (the motion timed from the end of the board's boot, the host's commands
+    taken one at a time)."""
     files = [sim("static"), sim("steps")]
     coarse = {"q": "1e-3,1e-1", "q_bias": "1e-3,1e-1", "r": "1e-2", "max_settling_s": 0.3}
     grid = tune(files, TuneOptions(refine=False, **coarse))
@@ -197,7 +198,7 @@ def test_refinement_finds_the_optimum_between_grid_points(sim):
     result = tune(files, TuneOptions(**coarse))
     best = result.best
     assert best.refined and best.response_s <= 0.3 + 1e-9
-    assert best.noise_deg <= 0.0435, best
+    assert best.noise_deg <= 0.0466, best
     assert result.grid_size == 4 and len(result.candidates) > 4
 
 

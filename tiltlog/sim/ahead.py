@@ -60,7 +60,10 @@ def _serve(conn, url: str, timeout: float | None) -> None:
             return
         conn.send_bytes(_READY)
         while True:
-            while conn.poll():  # the host's commands, in the order it wrote them
+            # The host's writes one at a time, each taken by the board before the next: the
+            # board's timeline (and so every sample it reads) is then the same whether the host's
+            # writes reach this process together or apart.
+            if conn.poll():
                 data = conn.recv_bytes()
                 if not data:
                     return  # the host closed the port
