@@ -21,6 +21,7 @@ import numpy as np
 from tiltlog.errors import ScenarioError
 from tiltlog.sim.hand import HandMotion, Move
 from tiltlog.sim.profiles import DEFAULT_PROFILE, PROFILE_NAMES, option_defaults
+from tiltlog.sim.sampled import SampledMotion
 from tiltlog.sim.sensor_model import MotionTruth
 from tiltlog.sim.wheel import UnbalancedWheel, UnbalancedWheelMotion, push_schedule
 
@@ -104,24 +105,13 @@ class WheelMotion:
         return Truth(angle, rate, accel, self.radius_m)
 
 
-class TableMotion:
+class TableMotion(SampledMotion):
     """A user's recorded angle trace, linearly interpolated; rate and acceleration by finite
     differences; before the first and after the last row the board rests at the end angle."""
 
     def __init__(self, time_s: np.ndarray, angle_deg: np.ndarray, radius_m: float) -> None:
-        self._t = time_s
-        self._angle = angle_deg
-        self._rate = np.gradient(angle_deg, time_s)
-        self._accel = np.gradient(self._rate, time_s)
-        self._radius = radius_m
-
-    def __call__(self, t_s: np.ndarray) -> Truth:
-        t = np.asarray(t_s, dtype=float)
-        inside = (t >= self._t[0]) & (t <= self._t[-1])
-        angle = np.interp(t, self._t, self._angle)
-        rate = np.where(inside, np.interp(t, self._t, self._rate), 0.0)
-        accel = np.where(inside, np.interp(t, self._t, self._accel), 0.0)
-        return Truth(angle, rate, accel, self._radius)
+        rate = np.gradient(angle_deg, time_s)
+        super().__init__(time_s, angle_deg, rate, np.gradient(rate, time_s), radius_m)
 
 
 # -- the scenario record ---------------------------------------------------------------------

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tiltlog.sim.sensor_model import MotionTruth
+from tiltlog.sim.sampled import SampledMotion
 
 #: Integration step: the chip's internal rate with the DLPF on (1 kHz); RK4 at 1 ms keeps its
 #: error far below a microdegree for the swings and turns here (checked in the tests).
@@ -127,7 +127,7 @@ def integrate(wheel: UnbalancedWheel, step_s: float = STEP_S) -> Solution:
     return Solution(t, theta, omega, alpha, tuple(starts))
 
 
-class UnbalancedWheelMotion:
+class UnbalancedWheelMotion(SampledMotion):
     """The integrated wheel as a scenario motion: at rest (angle 0) before ``rest_s`` and from
     there the ODE's solution; after the end it stays where it got to, at rest."""
 
@@ -136,19 +136,13 @@ class UnbalancedWheelMotion:
         self.wheel = wheel
         #: When the hand pushed, in the scenario's seconds.
         self.push_starts_s = tuple(rest_s + start for start in solution.push_starts_s)
-        self._t = solution.t_s + rest_s
-        self._angle = np.degrees(solution.angle_rad)
-        self._rate = np.degrees(solution.rate_rad_s)
-        self._accel = np.degrees(solution.accel_rad_s2)
-        self._radius = radius_m
-
-    def __call__(self, t_s: np.ndarray) -> MotionTruth:
-        t = np.asarray(t_s, dtype=float)
-        inside = (t >= self._t[0]) & (t <= self._t[-1])
-        angle = np.interp(t, self._t, self._angle)
-        rate = np.where(inside, np.interp(t, self._t, self._rate), 0.0)
-        accel = np.where(inside, np.interp(t, self._t, self._accel), 0.0)
-        return MotionTruth(angle, rate, accel, self._radius)
+        super().__init__(
+            solution.t_s + rest_s,
+            np.degrees(solution.angle_rad),
+            np.degrees(solution.rate_rad_s),
+            np.degrees(solution.accel_rad_s2),
+            radius_m,
+        )
 
 
 def push_schedule(first_s: float, every_s: float, until_s: float) -> tuple[float, ...]:
