@@ -23,6 +23,17 @@ sample-major out= (the kernel's own layout) and against sample-major out= plus n
 transposing copy into the rows (what the replay paid before), at 34, 64 and 100 configurations
 over --layout-samples samples (default 360,000), one thread.
 
+--constant-dt: the same workload at a constant dt (0.01 s), as a simulated recording has it: the
+covariance settles (a fixed point, by ~13,000 samples at these configurations) and the kernel's
+settled rows skip the covariance and gain lines; use with --samples of 100,000 or more, else
+the settling is most of the run. With --layouts it times the replay's own shape: one block of
+configurations written configuration-major over an hour at 1 kHz (--layout-samples 3600000).
+
+--cold: a whole process that imports tiltlog.kalman and makes its first compiled call (the cached
+kernel's load), against the same process that lets numba import scipy.linalg first, as numba
+itself does on its first load (tiltlog.numba_start avoids it): --repeats processes each,
+interleaved.
+
 --one: one configuration over --one-samples samples (default 3.6 M, an hour at 1 kHz; as
 board_replica and `tiltlog replay FILE --q 0.001` run it), the kernel against the loop it ran
 before the fast-row rewrite (configurations innermost, exact, state in arrays: _previous),
@@ -46,10 +57,14 @@ from tiltlog.kalman import (
     usable_cores,
 )
 
+CONSTANT_DT = False  # --constant-dt
+
 
 def recording(n: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     dt = 0.01 + rng.uniform(-2e-4, 2e-4, n)
+    if CONSTANT_DT:
+        dt = np.full(n, 0.01)
     t = np.cumsum(dt)
     truth = 30.0 * np.sin(2 * np.pi * 0.1 * t)
     return truth + rng.normal(0, 0.2, n), np.gradient(truth, t) + rng.normal(0, 0.1, n), dt
@@ -160,14 +175,16 @@ def previous_loop(configs):
                                                wrap, fold)  # fmt: skip
 
 
-def layouts(samples: int, repeats: int) -> None:
-    """Configuration-major out= against sample-major out=, and against sample-major out= plus
-    numpy's transposing copy into the rows."""
+def layouts(samples: int, repeats: int, counts: list[int]) -> None:
+    """Configuration-major out= (the replay's block call) against the plain loop (the floor),
+    against sample-major out=, and against sample-major out= plus numpy's transposing copy
+    into the rows."""
     acc, rate, dt = recording(samples)
     print(f"layouts: {samples} samples, 1 thread, {repeats} repeats each, interleaved\n")
-    for count in (100, 64, 34):
+    for count in counts:
         configs = sweep_configs(count)
         sample_major, rows = np.empty((samples, count)), np.empty((count, samples))
+        plain = plain_loop(configs)
 
         def by_samples(configs=configs, sample_major=sample_major):
             return kalman_filter(acc, rate, dt, configs, backend="numba", out=sample_major,
@@ -181,7 +198,11 @@ def layouts(samples: int, repeats: int) -> None:
 
         if not np.array_equal(by_configs().angle, by_samples().angle):
             raise SystemExit("The two layouts give different angles.")
-        bases = (("sample-major out=", by_samples),
+
+        def floor(plain=plain, sample_major=sample_major):
+            plain(acc, rate, dt, sample_major)
+
+        bases = (("plain loop, sample-major out=", floor), ("sample-major out=", by_samples),
                  ("sample-major out= + transposing copy", by_samples_copied))  # fmt: skip
         for base_name, base in bases:
             result = compare(f"{count} configs, {base_name}", base,
@@ -210,6 +231,38 @@ def one_configuration(samples: int, repeats: int) -> None:
     print()
 
 
+COLD_CALL = """
+import time
+start = time.perf_counter()
+import numpy as np
+{prelude}
+from tiltlog.kalman import KalmanConfig, kalman_filter
+configs = [KalmanConfig(q_angle=q) for q in np.geomspace(1e-4, 1e-2, 34)]
+rows = np.empty((34, 1000))
+kalman_filter(np.zeros(1000), np.zeros(1000), 0.001, configs, out=rows.T, threads=1,
+              backend="numba")
+"""
+NUMBA_FIRST = "import numba, numba.np.arraymath  # numba's own first load: imports scipy.linalg"
+
+
+def cold_start(repeats: int) -> None:
+    """Whole processes: tiltlog's first compiled call against the same after numba's own import
+    of its CPU target (which imports scipy.linalg)."""
+    import subprocess
+    import sys
+
+    def process(prelude):
+        code = COLD_CALL.format(prelude=prelude)
+        return lambda: subprocess.run([sys.executable, "-c", code], check=True)
+
+    print(f"cold start: one process per call, {repeats} each, interleaved\n")
+    result = compare("numba's first load, then tiltlog's first call", process(NUMBA_FIRST),
+                     "tiltlog's first call (numba_start)", process(""),
+                     repeats=repeats)  # fmt: skip
+    print_comparison(result, scale=1e3, scale_name="ms")
+    print()
+
+
 def plain_loop(configs):
     """The floor as a call like the kernel's: plain(acc, rate, dt, out)."""
     import numba
@@ -227,14 +280,22 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=21)
     parser.add_argument("--layouts", action="store_true", help="only the output layouts")
     parser.add_argument("--layout-samples", type=int, default=360_000)
+    parser.add_argument("--layout-configs", type=int, nargs="+", default=[100, 64, 34])
     parser.add_argument("--one", action="store_true", help="only one configuration")
     parser.add_argument("--one-samples", type=int, default=3_600_000)
+    parser.add_argument("--constant-dt", action="store_true", help="dt constant: it settles")
+    parser.add_argument("--cold", action="store_true", help="only the cold start, processes")
     args = parser.parse_args()
+    global CONSTANT_DT
+    CONSTANT_DT = args.constant_dt
+    if args.cold:
+        cold_start(args.repeats)
+        return
     if not numba_available():
         raise SystemExit("numba is not installed: the kernel and its floor are numba loops.")
     if args.layouts or args.one:
         if args.layouts:
-            layouts(args.layout_samples, args.repeats)
+            layouts(args.layout_samples, args.repeats, args.layout_configs)
         if args.one:
             one_configuration(args.one_samples, args.repeats)
         return

@@ -273,3 +273,71 @@ def test_the_one_configuration_loop_is_the_block_loop_bit_for_bit(output, precis
             block = kalman._run(*args, **options)
         same(single, block)
         same(single, scalar)
+
+
+# The settled rows (kalman._steady_row): at constant dt every configuration's covariance
+# reaches a fixed point (here by ~13,000 samples), and from then on rows skip the covariance
+# and gain lines. These recordings settle, are unsettled by a change of dt, and pass ±180°
+# while settled (exact rows from the settled state).
+SETTLE = 16_000
+
+
+def settling():
+    rng = np.random.default_rng(5)
+    n = SETTLE + 6000
+    dt = np.full(n, 0.01)
+    tilt = 20.0 * np.sin(np.linspace(0, 40, n)) + rng.normal(0, 0.3, n)
+    wheel = tilt.copy()
+    wheel[SETTLE : SETTLE + 2000] = (np.linspace(0, 1440, 2000) + 180) % 360 - 180
+    changed = dt.copy()
+    changed[SETTLE + 3000 :] = 0.02  # unsettles it: the covariance moves again
+    return {
+        "settled": (tilt, rng.normal(0, 5, n), dt),
+        "settled wheel": (wheel, rng.normal(0, 5, n), dt),
+        "settled then dt changes": (tilt, rng.normal(0, 5, n), changed),
+    }
+
+
+def test_the_settling_recordings_do_settle():
+    """Their covariance is a fixed point before SETTLE (so the settled rows run there)."""
+    acc, rate, dt = settling()["settled"]
+    sweep = configs()
+    for precision in ("float64", "float32"):
+        a = kalman_filter(acc[:SETTLE], rate[:SETTLE], dt[:SETTLE], sweep, backend="numpy",
+                          precision=precision)  # fmt: skip
+        b = kalman_filter(acc[: SETTLE + 1], rate[: SETTLE + 1], dt[: SETTLE + 1], sweep,
+                          backend="numpy", precision=precision)  # fmt: skip
+        np.testing.assert_array_equal(a.final_p00, b.final_p00)
+
+
+@pytest.mark.parametrize("name", list(settling()))
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("options", OPTIONS, ids=OPTION_IDS)
+def test_settled_rows_are_the_numpy_path_bit_for_bit(name, precision, options):
+    acc, rate, dt = settling()[name]
+    sweep = configs()
+    n = len(acc)
+    state = np.float32 if precision == "float32" else np.float64
+    reference = kalman_filter(acc, rate, dt, sweep, precision=precision, backend="numpy",
+                              **options)  # fmt: skip
+    for threads in (1, 2):
+        run = kalman_filter(acc, rate, dt, sweep, precision=precision, backend="numba",
+                            threads=threads, **options)  # fmt: skip
+        same(run, reference)
+    keeps_bias = options.get("keep_bias") or options.get("keep_history")
+    rows, bias_rows = np.empty((len(sweep), n)), np.empty((len(sweep), n), dtype=state)
+    extra = {"bias_out": bias_rows.T} if keeps_bias else {}
+    run = kalman_filter(acc, rate, dt, sweep, precision=precision, backend="numba", threads=1,
+                        out=rows.T, **extra, **options)  # fmt: skip
+    same(run, reference)
+
+
+def test_settled_rows_equal_kalman_reference():
+    acc, rate, dt = settling()["settled wheel"]
+    sweep = configs(5)
+    run = kalman_filter(acc, rate, dt, sweep, unwrap_output=True, keep_bias=True,
+                        backend="numba", threads=1)  # fmt: skip
+    for row, config in enumerate(sweep):
+        angle, bias = kalman_reference(acc, rate, dt, config)
+        np.testing.assert_array_equal(run.angle[row], angle)
+        np.testing.assert_array_equal(run.bias[row], bias)

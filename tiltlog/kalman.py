@@ -66,8 +66,11 @@ the inner loop (contiguous, so it vectorises). numba is used when installed (imp
 ``import tiltlog.kalman`` stays cheap); otherwise a numpy path vectorised over configurations
 gives the same numbers, only slower. The compiled loop runs each sample first without the wrap
 lines and the folds, which change nothing while every value is within half a turn, and runs it
-again exactly when one is not (_sweep_row); it splits large sweeps over the cores by blocks of
-configurations (``threads``). Neither changes a bit: tests/test_kalman_threads.py. One
+again exactly when one is not (_sweep_row); once the covariance has settled at a constant dt
+(a fixed point: it and the gains depend on dt and the parameters alone, never on the data), its
+rows leave out the covariance and gain lines too (_steady_row), until dt changes; it splits
+large sweeps over the cores by blocks of configurations (``threads``). None of these changes a
+bit: tests/test_kalman_threads.py. One
 configuration runs a loop of its own (_make_single_loop): the exact step with the state in
 registers, as fast as the loop before the fast rows (benchmarks/replay_filter.py --one).
 """
@@ -527,6 +530,8 @@ def _short_way_round(y, half, full, zero, per_turn):
 _inline_fold = None
 _inline_wrap = None
 _inline_row = None
+_inline_steady = None
+_inline_settled = None
 _inline_copy = None
 _inline_column = None
 
@@ -600,6 +605,73 @@ def _sweep_row(i, acc, rate, dt, params, half, full, zero, per_turn, bound,
     return outside
 
 
+def _steady_row(i, acc, rate, dt, gains, half, bound, out_flat, bias_flat, gain_flat, base,
+                shift, src, dst, output, keep_bias, keep_gain):  # fmt: skip
+    """Sample i for a block whose covariance has settled (_settled): the fast row with the
+    covariance and gain lines left out, the gains K0, K1 those of the settled covariance.
+
+    The covariance and the gains depend on dt and the parameters alone, never on the data: once
+    one step has left every configuration's P exactly as it was (a fixed point of the step in
+    floating point, which the Riccati recursion reaches within ~30,000 samples at constant dt),
+    every later step with the same dt computes the same P and the same K0, K1 again, bit for
+    bit. So while dt stays that value, a row needs only the angle and bias lines: no division
+    (the two divisions bound the full row). P is not written: both state buffers hold the
+    settled P already. Like the fast row, it returns whether any value was out of range, and
+    the caller then runs the exact row from src (which computes the same P and gains again).
+    """
+    k0s, k1s = gains
+    a_in, b_in = src[0], src[1]
+    a_out, b_out = dst[0], dst[1]
+    new_angle = acc[i]
+    new_rate = rate[i]
+    step = dt[i]
+    outside = False
+    for c in range(np.uint64(k0s.shape[0])):  # unsigned: no negative-index wrap
+        b = b_in[c]
+        a = a_in[c] + step * (new_rate - b)
+        k0 = k0s[c]
+        y = new_angle - a
+        a += k0 * y
+        outside |= (abs(y) >= half) | (abs(a) >= bound)
+        b += k1s[c] * y
+        a_out[c] = a
+        b_out[c] = b
+        if output == _UNWRAPPED:
+            out_flat[base + c] = a + shift[c]
+        else:
+            out_flat[base + c] = a
+        if keep_bias:
+            bias_flat[base + c] = b
+        if keep_gain:
+            gain_flat[base + c] = k0
+    return outside
+
+
+def _settled(i, dt, params, now, before, gains):
+    """Whether row i left every configuration's covariance exactly as row i - 1 left it (now
+    and before are their state buffers); if so, the gains K0, K1 of the next row with dt[i],
+    computed as the row computes them, into gains."""
+    p00, p01, p10, p11 = now[2], now[3], now[4], now[5]
+    b00, b01, b10, b11 = before[2], before[3], before[4], before[5]
+    k0s, k1s = gains
+    m = k0s.shape[0]
+    same = True
+    for c in range(m):
+        same &= (p00[c] == b00[c]) & (p01[c] == b01[c]) & (p10[c] == b10[c]) & (p11[c] == b11[c])
+    q_angle, r_measure = params[0], params[2]
+    step = dt[i]
+    for c in range(m if same else 0):  # the row's own lines, in its order: the same roundings
+        q00 = p00[c]
+        q10 = p10[c]
+        q11 = p11[c]
+        q00 += step * (step * q11 - p01[c] - q10 + q_angle[c])
+        q10 -= step * q11
+        s = q00 + r_measure[c]
+        k0s[c] = q00 / s
+        k1s[c] = q10 / s
+    return same
+
+
 def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
     """The loop over samples for one block of configurations [lo, hi), for numba to compile.
 
@@ -610,7 +682,10 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
     (then the row is run again) or the row before needed it (a wheel passing ±180°, a board
     upside down: then the fast try would be wasted). The state is double-buffered, state[0] and
     state[1] in turn, so a row can always be run again from the state before it; the final
-    state is in state[(n - 1) % 2].
+    state is in state[(n - 1) % 2]. After each tile of rows the loop checks whether the last
+    row left the covariance exactly as it was (_settled); from then on, while dt stays the
+    same, rows are settled rows (_steady_row: no covariance, no division), their fast and exact
+    fallbacks as above.
 
     The block's state, shift and parameters are its own arrays (its thread's), the outputs are
     the whole sweep's, flat (_flat): sample i of configuration c at i * width + c, or
@@ -663,6 +738,10 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
             bias_flat = out_bias
             gain_flat = out_gain
         fast = True
+        # settled: the covariance is a fixed point for dt = settled_dt, gains its K0, K1
+        gains = (np.empty(m, dtype=state.dtype), np.empty(m, dtype=state.dtype))
+        settled = False
+        settled_dt = zero
         for first_row in range(1, n, tile_rows):  # tile_rows rows at a time (a tile's)
             last_row = min(first_row + tile_rows, n)
             for i in range(first_row, last_row):
@@ -671,12 +750,24 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
                 if tiled:
                     base = np.uint64(i - first_row) * np.uint64(m)
                 else:
-                    base = np.uint64(i) * width + np.uint64(lo)
+                    # unsigned throughout: a signed index gets a negative-index wrap per
+                    # value, and the stores then compile to scatters (rows 10-40 % slower)
+                    base = np.uint64(i) * np.uint64(width) + np.uint64(lo)
                 # Three inlined copies: the fast row from each buffer into the other (with
                 # both fixed in each copy, the overlap checks are hoisted too: ~20 % of the
                 # time otherwise), and the exact row, rarer, once.
                 odd_row = i % 2 == 1
-                if fast and odd_row:
+                if settled and dt[i] != settled_dt:
+                    settled = False  # another dt: the covariance moves again
+                if fast and settled and odd_row:
+                    fast = not _inline_steady(i, acc, rate, dt, gains, half, bound, out_flat,
+                                              bias_flat, gain_flat, base, shift, even, odd,
+                                              output, keep_bias, keep_gain)  # fmt: skip
+                elif fast and settled:
+                    fast = not _inline_steady(i, acc, rate, dt, gains, half, bound, out_flat,
+                                              bias_flat, gain_flat, base, shift, odd, even,
+                                              output, keep_bias, keep_gain)  # fmt: skip
+                elif fast and odd_row:
                     fast = not _inline_row(i, acc, rate, dt, par, half, full, zero, per_turn,
                                            bound, out_flat, bias_flat, gain_flat, base, shift,
                                            even, odd, output, keep_bias, keep_gain,
@@ -692,6 +783,10 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
                                            bound, out_flat, bias_flat, gain_flat, base, shift,
                                            src, dst, output, keep_bias, keep_gain,
                                            True)  # fmt: skip
+            if not settled and last_row >= 3:  # once a tile: has the covariance settled?
+                now, before = (odd, even) if (last_row - 1) % 2 == 1 else (even, odd)
+                settled = _inline_settled(last_row - 1, dt, par, now, before, gains)
+                settled_dt = dt[last_row - 1]
             count = last_row - first_row
             if columns:  # configuration by configuration: runs of count samples
                 for c in range(m):
@@ -705,7 +800,7 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
             elif tiled:
                 for i in range(first_row, last_row):
                     source = np.uint64(i - first_row) * np.uint64(m)
-                    target = np.uint64(i) * width + np.uint64(lo)
+                    target = np.uint64(i) * np.uint64(width) + np.uint64(lo)
                     _inline_copy(out_flat, source, out_angle, target, m)
                     if keep_bias:
                         _inline_copy(bias_flat, source, out_bias, target, m)
@@ -1045,14 +1140,20 @@ def _select_loop(backend: Backend, *, output: int, keep_bias: bool, keep_gain: b
         kind = "tiled" if threads > 1 else "rows"
     key = (output, keep_bias, keep_gain, kind)
     if key not in _compiled_loops:
-        import numba  # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it
+        # lazily: importing numba costs ~0.3 s, the CLI's --help must not pay it; and without
+        # the scipy.linalg import numba's first load would pay (~0.5 s, tiltlog.numba_start)
+        from tiltlog.numba_start import import_numba
+
+        numba = import_numba()
 
         global _inline_fold, _inline_wrap, _inline_row, _inline_copy, _inline_column
+        global _inline_steady, _inline_settled
         if _inline_fold is None:
             inline = numba.njit(inline="always", cache=True, error_model="numpy")
             _inline_fold, _inline_wrap = inline(_fold_turn), inline(_short_way_round)
             _inline_row, _inline_copy = inline(_sweep_row), inline(_copy_row)
             _inline_column = inline(_copy_column)
+            _inline_steady, _inline_settled = inline(_steady_row), inline(_settled)
         factory = _make_single_loop(*key[:3]) if kind == "single" else _make_kalman_loop(*key)
         _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(factory)
     return partial(_numba_sweep, _compiled_loops[key], threads, config_major), "numba"
