@@ -2,8 +2,11 @@
 
 Every subject is timed interleaved with its baseline, the same number of repeats, minimum and
 median both printed (benchmarks/harness.py), in ns per sample·row. The baseline is the metrics'
-single-series code as it was before the row kernels (copied below, so the comparison stays
-the same whatever tiltlog becomes), called once per row as the replay did.
+single-series code as it was before the row kernels (tests/metrics/baseline.py, the copy the
+tests hold the row functions to), called once per row as the replay did; the row kernels
+themselves are timed against their own state before issue 13's work on them
+(benchmarks/baselines/metrics_kernels.py, a copy, so the comparison stays the same whatever
+tiltlog becomes).
 
 The block is k filter-like rows (a slow wander, 0.2° noise, 0.2 % spikes of ±5°) of an hour at
 1 kHz (3.6 M samples) and of 30 s at 100 Hz. Workloads:
@@ -11,9 +14,11 @@ The block is k filter-like rows (a slow wander, 0.2° noise, 0.2 % spikes of ±5
   truth    against_truth_rows on a static truth (lag NaN), and on a moving truth; for the
            first block of a sweep (the truth's detrend computed) and a later one (kept)
   windows  settled_window for each row's configuration (the filter's start-up, per boot)
+  kernels  the summaries and error kernels alone, before and now, on the hour
 The budget (issue 13): ~3 ns per sample·row for all of it on a static file, on one core.
 
     .venv/bin/python benchmarks/metrics.py [--rows 8] [--repeats 5] [--skip-moving]
+    .venv/bin/python benchmarks/metrics.py --kernels-only --rows 100
 """
 
 from __future__ import annotations
@@ -28,163 +33,31 @@ sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
+from baselines import metrics_kernels as kernels_before  # noqa: E402
 from harness import compare, print_comparison  # noqa: E402
 
-from tiltlog.errors import DataError  # noqa: E402
-from tiltlog.estimation.angles import unwrap_deg, wrapped_difference  # noqa: E402
-from tiltlog.kalman import KalmanConfig, kalman_filter  # noqa: E402
-from tiltlog.metrics import noise  # noqa: E402
+from tests.metrics.baseline import against_truth, noise_stats, settled_mask  # noqa: E402
+from tiltlog.kalman import KalmanConfig  # noqa: E402
+from tiltlog.metrics import kernels, noise  # noqa: E402
 from tiltlog.metrics import truth as truth_module  # noqa: E402
-from tiltlog.metrics.noise import (  # noqa: E402
-    _decay_samples,
-    _steady_gain_fn,
-    noise_stats_rows,
-    settled_window,
-)
+from tiltlog.metrics.noise import noise_stats_rows, settled_window  # noqa: E402
 from tiltlog.metrics.truth import against_truth_rows  # noqa: E402
 
-# ---- the baseline: today's single-series functions (commit ee8f231), verbatim but for names
-
-
-def tukey_inliers(values: np.ndarray, *, k: float = 1.5) -> np.ndarray:
-    q1, q3 = np.percentile(values, [25.0, 75.0])
-    spread = q3 - q1
-    return (values >= q1 - k * spread) & (values <= q3 + k * spread)
-
-
-def noise_stats(
-    angle: np.ndarray, *, start_index: int = 0, scored: np.ndarray | None = None
-) -> dict:
-    """Noise of ``angle[start_index:]``, or of the samples ``scored`` marks (a boolean mask, see
-    settled_mask), in degrees (unwrapped, so a hold at ±180° is one level)."""
-    values = unwrap_deg(np.asarray(angle, dtype=float))
-    if scored is not None:
-        start_index = int(np.argmax(scored)) if scored.any() else len(values)
-        values = values[scored]
-    else:
-        values = values[start_index:]
-    if values.size < 4:
-        raise DataError(
-            f"Noise needs at least 4 samples after the start index, but only {values.size} remain."
-        )
-    inliers = values[tukey_inliers(values)]
-    return dict(
-        std_iqr=float(np.std(inliers, ddof=1)),
-        std=float(np.std(values, ddof=1)),
-        peak_to_peak=float(np.ptp(values)),
-        mean=float(np.mean(values)),
-        n_used=int(inliers.size),
-        n_outliers=int(values.size - inliers.size),
-        start_index=int(start_index),
-    )
-
-
-def kalman_convergence(
-    dt: np.ndarray | float,
-    config: KalmanConfig | None = None,
-    *,
-    n_samples: int | None = None,
-    tolerance: float = 0.01,
-) -> dict:
-    """Where the Kalman filter's start-up transient ends (see the module docstring)."""
-    config = KalmanConfig() if config is None else config
-    steps = np.asarray(dt, dtype=float)
-    if steps.ndim == 0:
-        if n_samples is None:
-            raise DataError("A scalar dt needs n_samples to say how long the recording is.")
-        steps = np.full(n_samples, float(steps))
-    zeros = np.zeros(steps.size)
-    gain = kalman_filter(zeros, zeros, steps, config, keep_history=True).gain[0]
-    step = float(np.median(steps[1:])) if steps.size > 1 else 0.01
-    # against the steady filter's gain (not the last sample's): the same start-up however long
-    # the recording is
-    steady = _steady_gain_fn()(
-        step, config.q_angle * step, config.q_bias * step, float(config.r_measure)
-    )[0]
-    unsettled = np.nonzero(np.abs(gain[1:] - steady) > tolerance * steady)[0]
-    gain_settled = int(unsettled[-1] + 2) if unsettled.size else 1
-    decay = _decay_samples(step, config, tolerance)
-    return dict(
-        index=min(gain_settled + decay, steps.size),
-        gain_settled_index=gain_settled,
-        decay_samples=decay,
-        steady_gain=steady,
-    )
-
-
-def settled_mask(
-    dt: np.ndarray, starts: Sequence[int], configs: Sequence[KalmanConfig | None]
-) -> np.ndarray:
-    """Samples past the Kalman filter's start-up, for a filter that starts over at each of
-    ``starts`` (the first sample of each board boot) with ``configs[k]`` from ``starts[k]``.
-
-    The start-up is kalman_convergence() at the stretch's typical (median) dt: it depends on
-    the filter and the recording only, and a lost frame later on (a longer dt that nudges the
-    gain) is not mistaken for a start-up. ``None`` is a filter without one (every sample).
-    """
-    n = len(dt)
-    mask = np.ones(n, dtype=bool)
-    bounds = [*starts, n]
-    for k, config in enumerate(configs):
-        lo, hi = bounds[k], bounds[k + 1]
-        if config is None or hi <= lo:
-            continue
-        step = float(np.median(dt[lo + 1 : hi])) if hi - lo > 1 else 0.01
-        mask[lo : lo + _convergence_index(step, config, hi - lo)] = False
-    return mask
-
-
-def _convergence_index(step: float, config: KalmanConfig, n: int) -> int:
-    return kalman_convergence(step, config, n_samples=n)["index"]
-
-
-def against_truth(
-    t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, *, max_lag_s: float = 1.0
-) -> dict:
-    times = np.asarray(t, dtype=float)
-    est, true = np.asarray(estimate, dtype=float), np.asarray(truth, dtype=float)
-    if not (times.shape == est.shape == true.shape) or times.size < 3:
-        raise DataError("Truth comparison needs times, estimate and truth of one length.")
-    error = wrapped_difference(est, true)
-    step = float(np.median(np.diff(times)))
-    return dict(
-        rmse_deg=float(np.sqrt(np.mean(error**2))),
-        max_abs_error_deg=float(np.max(np.abs(error))),
-        mean_error_deg=float(np.mean(error)),
-        lag_s=_lag_samples(unwrap_deg(est), unwrap_deg(true), int(max_lag_s / step)) * step,
-    )
-
-
-def _lag_samples(estimate: np.ndarray, truth: np.ndarray, max_lag: int) -> float:
-    """Lag k maximising Σ estimate[j + k]·truth[j] of the detrended series, sub-sample by a
-    parabola through the peak. Detrending first keeps a steady rotation from dominating."""
-    x = np.arange(estimate.size)
-    a = estimate - np.polyval(np.polyfit(x, estimate, 1), x)
-    b = truth - np.polyval(np.polyfit(x, truth, 1), x)
-    if np.std(b) < 1e-9 or np.std(a) < 1e-9:
-        return float("nan")
-    size = 1 << int(np.ceil(np.log2(2 * a.size)))
-    correlation = np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(b, size)), size)
-    max_lag = max(1, min(max_lag, a.size - 2))
-    lags = np.arange(-max_lag, max_lag + 1)
-    values = correlation[lags % size]
-    k = int(np.argmax(values))
-    if 0 < k < lags.size - 1:
-        left, centre, right = values[k - 1], values[k], values[k + 1]
-        curvature = left - 2 * centre + right
-        offset = 0.5 * (left - right) / curvature if curvature != 0 else 0.0
-        return float(lags[k] + offset)
-    return float(lags[k])
-
+# ---- the baselines. The metrics' single-series code as it was before the row kernels is
+# tests/metrics/baseline.py (the very copy the tests hold the row functions to); the row
+# kernels as they were before issue 13's work on them are benchmarks/baselines/metrics_kernels.py.
 
 # ---- the workload
 
 
 def filter_like(rng, k: int, n: int) -> np.ndarray:
-    wander = np.cumsum(rng.normal(0, 0.01, (k, n)), axis=1)
-    values = 10.0 + wander + rng.normal(0, 0.2, (k, n))
-    spikes = rng.random((k, n)) < 0.002
-    return values + np.where(spikes, rng.choice([-5.0, 5.0], (k, n)), 0.0)
+    """k rows made one at a time (100 rows of an hour are 2.9 GB: no (k, n) temporaries)."""
+    values = np.empty((k, n))
+    for row in values:
+        row[:] = 10.0 + np.cumsum(rng.normal(0, 0.01, n)) + rng.normal(0, 0.2, n)
+        spikes = rng.random(n) < 0.002
+        row += np.where(spikes, rng.choice([-5.0, 5.0], n), 0.0)
+    return values
 
 
 def configs(k: int) -> list[KalmanConfig]:
@@ -225,7 +98,7 @@ def run(label: str, seconds: float, rate_hz: float, k: int, repeats: int, moving
     def new_noise():
         return noise_stats_rows(block, windows)
 
-    check([tuple(d.values()) for d in base_noise()], [astuple(s) for s in new_noise()])
+    check([astuple(s) for s in base_noise()], [astuple(s) for s in new_noise()])
     print(" noise (Tukey IQR std, std, ptp, mean) over each row's window")
     print_comparison(compare("today: noise_stats per row", base_noise,
                              "noise_stats_rows", new_noise, repeats=repeats),
@@ -245,7 +118,7 @@ def run(label: str, seconds: float, rate_hz: float, k: int, repeats: int, moving
         def later_block(truth=truth):
             return against_truth_rows(t, block, truth)  # the truth's side kept from before
 
-        check([tuple(d.values()) for d in base_truth()], [astuple(c) for c in new_truth()])
+        check([astuple(c) for c in base_truth()], [astuple(c) for c in new_truth()])
         print(f" truth ({name})")
         print_comparison(compare("today: against_truth per row", base_truth,
                                  "against_truth_rows", new_truth, repeats=repeats),
@@ -269,6 +142,52 @@ def run(label: str, seconds: float, rate_hz: float, k: int, repeats: int, moving
                      unit_count=units, unit="sample·row")  # fmt: skip
 
 
+def run_kernels(seconds: float, rate_hz: float, k: int, repeats: int) -> None:
+    """The row kernels alone, before (benchmarks/baselines/metrics_kernels.py) and now, on the
+    same block: the noise summary of each row over its own window, and the truth's error
+    statistics against a static truth. Both share the rows among the cores alike."""
+    n = int(seconds * rate_hz)
+    rng = np.random.default_rng(0)
+    block = filter_like(rng, k, n)
+    units = n * k
+    print(f"\nrow kernels, {seconds:g} s at {rate_hz:g} Hz: {k} rows × {n} samples "
+          f"({units / 1e6:.1f} M sample·rows)")  # fmt: skip
+    sets = [np.array([[min(n // 2, 1500 + 97 * i), n]]) for i in range(k)]  # each its start-up
+    row_sets = np.arange(k).reshape(k, 1)
+
+    def before_summaries():
+        return kernels_before.summaries(block, sets, row_sets)
+
+    def summaries():
+        return kernels.summaries(block, sets, row_sets, backend="numba")
+
+    check_arrays(before_summaries(), summaries())
+    print(" summaries (noise: mean, std, ptp, quartiles, Tukey inliers' mean and std)")
+    print_comparison(compare("f78bd17 summaries_kernel", before_summaries,
+                             "summaries_kernel", summaries, repeats=repeats),
+                     unit_count=units, unit="sample·row")  # fmt: skip
+    truth = np.full(n, 12.0)
+
+    def before_errors():
+        return kernels_before.wrapped_error_stats(block, truth)
+
+    def errors():
+        return kernels.wrapped_error_stats(block, truth, backend="numba")
+
+    check_arrays(before_errors(), errors())
+    print(" truth errors (RMSE, max |error|, mean error) against a static truth")
+    print_comparison(compare("f78bd17 error_stats", before_errors, "error_stats", errors,
+                             repeats=repeats),
+                     unit_count=units, unit="sample·row")  # fmt: skip
+
+
+def check_arrays(expected: np.ndarray, got: np.ndarray) -> None:
+    """Bit for bit, NaN equal to NaN (any NaN)."""
+    nan = np.isnan(expected)
+    if not (np.array_equal(nan, np.isnan(got)) and expected[~nan].tobytes() == got[~nan].tobytes()):
+        raise SystemExit("the kernels' figures differ from the baseline's")
+
+
 def astuple(record) -> tuple:
     return tuple(record.__dict__.values())
 
@@ -285,10 +204,16 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--skip-moving", action="store_true", help="no moving truth (slow)")
+    parser.add_argument("--kernels-only", action="store_true",
+                        help="only the row kernels before and now (no per-row baseline: at 100 "
+                        "rows of an hour that alone takes minutes a repeat)")  # fmt: skip
     args = parser.parse_args()
-    import numba
+    from tiltlog.kalman import usable_cores
 
-    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads")
+    print(f"{usable_cores()} usable cores")
+    run_kernels(3600.0, 1000.0, args.rows, args.repeats)
+    if args.kernels_only:
+        return
     run("30 s at 100 Hz", 30.0, 100.0, args.rows, args.repeats, not args.skip_moving)
     run("1 h at 1 kHz", 3600.0, 1000.0, args.rows, args.repeats, not args.skip_moving)
 

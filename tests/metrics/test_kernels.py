@@ -112,3 +112,77 @@ def test_one_long_window_is_numpys(n):
         with np.errstate(invalid="ignore"):
             expected = kernels.summaries(rows, sets, row_sets, backend="numpy")
         assert same(kernels.summaries(rows, sets, row_sets, backend="numba"), expected)
+
+
+def test_the_eight_lane_blocks_are_numpys_blocks():
+    # tiltlog.metrics.lanes against compiled.leaf (numpy's pairwise block, one value at a time)
+    from tiltlog.metrics import compiled
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(0, 1, 400) * 10 ** rng.uniform(-3, 3, 400)
+    a[[5, 77]] = -0.0
+    for start in range(9):
+        for size in range(8, 129):
+            assert same(compiled.sum_block(a, start, size), compiled.leaf(a, start, size, 0.0, 0))
+            assert same(
+                compiled.square_block(a, start, size, 0.3),
+                compiled.leaf(a, start, size, 0.3, 1),
+            )
+
+
+def long_rows(rng, n):
+    """Rows for the long summary's own paths: each changes what its passes find."""
+    i = np.arange(n)
+    stride = n // 16384  # the sample's stride: a pattern at that period fools the sample
+    noisy = rng.normal(5, 1, n)
+    return [
+        np.where(i == 2, 250.0, noisy),  # a jump before the first set: unwrapped after all
+        np.where(i == n - 2, -250.0, noisy),  # a jump after it
+        np.where(i == 1, -0.0, noisy),  # a -0.0 outside it
+        np.r_[-0.0, np.zeros(n - 1)],  # zeros, -0.0 first: equal extremes
+        np.where(i % stride == 0, 100.0, noisy),  # aliased with the sample
+        np.where(rng.random(n) < 0.3, 60.0, noisy),  # a third of the values far out
+        np.where(rng.random(n) < 0.02, np.inf, noisy),  # infinities among the outliers
+        np.round(noisy * 4) / 4,  # ties at the quartiles
+        np.cumsum(rng.normal(0, 0.05, n)),  # a wander: brackets far from the start's values
+    ]
+
+
+@pytest.mark.parametrize("n", [65537, 100_003, 300_000])
+def test_a_long_first_set_checks_the_unwrap_itself_and_falls_back_when_unlucky(n):
+    rng = np.random.default_rng(n)
+    rows = np.array(long_rows(rng, n))
+    sets = [
+        np.array([[5, n - 5]]),  # long, first: the unwrap checked in its first pass
+        np.array([[0, 100], [200, n - 3000]]),  # gathered (long from 100_003 on)
+        np.array([[n - 1000, n]]),  # short
+        np.array([[0, n]]),  # long again, not first
+    ]
+    row_sets = np.array([[0, 1, 2, 3]] * len(rows))
+    with np.errstate(invalid="ignore"):
+        expected = kernels.summaries(rows, sets, row_sets, backend="numpy")
+    assert same(kernels.summaries(rows, sets, row_sets, backend="numba"), expected)
+    # and each row alone, with its first set the whole row or a missing one (-1)
+    for first in (3, -1):
+        alone = np.array([[first, 0, 2]] * len(rows))
+        with np.errstate(invalid="ignore"):
+            expected = kernels.summaries(rows, sets, alone, backend="numpy")
+        assert same(kernels.summaries(rows, sets, alone, backend="numba"), expected)
+
+
+@pytest.mark.parametrize("kernel", ["error_stats_plain", "error_stats_blocks"])
+@pytest.mark.parametrize("n", [*range(1, 20), 127, 128, 129, 1000, 4099, 70_001])
+def test_wrapped_errors_are_numpys_on_every_size(n, kernel, monkeypatch):
+    monkeypatch.setitem(kernels._compiled(), "error_stats", kernels._compiled()[kernel])
+    rng = np.random.default_rng(n)
+    truth = np.mod(np.linspace(0, 3000, n) + 180, 360) - 180
+    rows = np.array([
+        truth + rng.normal(0, 1, n),
+        truth + 179.9 + rng.normal(0, 0.2, n),  # errors across ±180
+        np.where(np.arange(n) == n // 2, np.nan, truth),  # NaN
+        np.where(np.arange(n) % 3 == 0, -0.0, 0.0),  # signed zeros against the truth
+        truth + 360.0 * rng.integers(-3, 4, n),  # whole turns: no error
+    ]).reshape(5, n)  # fmt: skip
+    with np.errstate(invalid="ignore"):
+        expected = kernels.wrapped_error_stats(rows, truth, backend="numpy")
+    assert same(kernels.wrapped_error_stats(rows, truth, backend="numba"), expected)

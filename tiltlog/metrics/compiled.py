@@ -1,6 +1,8 @@
 """The compiled kernels of tiltlog.metrics.kernels (see its docstring): numpy's own algorithms
 reproduced in numba, one row at a time. Imported only when a metric needs them: importing numba
-costs ~0.3 s. Module-level functions, so numba caches their machine code between processes."""
+costs ~0.3 s. Module-level functions, so numba caches their machine code between processes
+(numba's cache follows this file only: after a change to tiltlog.metrics.lanes alone, clear
+tiltlog/metrics/__pycache__)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import math
 import numba
 import numpy as np
 
+from tiltlog.metrics import lanes
 from tiltlog.metrics.kernels import (
     COUNT,
     INLIER_MEAN,
@@ -296,19 +299,8 @@ def order_statistics(a, lo, n, ranks):
     values = a[lo : lo + n]
     if n <= 65536:
         return with_extremes(narrow(values.copy(), ranks), values)
-    size = 16384
-    sample = np.empty(size)
-    for j in range(size):
-        sample[j] = values[(j * n) // size]
-    margin = 3 * int(math.sqrt(size)) + 2
-    bounds = np.empty(4)
-    for q in range(2):
-        first = (ranks[2 * q] * size) // n - margin
-        last = (ranks[2 * q + 1] * size) // n + margin + 1
-        wanted = np.array([max(first, 0), min(last, size - 1)])
-        pair = narrow(sample.copy(), wanted)
-        bounds[2 * q] = pair[0] if first >= 0 else -np.inf
-        bounds[2 * q + 1] = pair[1] if last < size else np.inf
+    size, margin = BRACKET_SAMPLE, bracket_margin()
+    bounds = sample_brackets(values, n, ranks)
     low1, high1, low3, high3 = bounds[0], bounds[1], bounds[2], bounds[3]
     capacity = 4 * (2 * margin + 2) * (n // size + 1)
     kept1, kept3 = np.empty(capacity), np.empty(capacity)
@@ -367,8 +359,330 @@ def count_inside(a, lo, n, low, high):
     return count
 
 
+# ---- a long selection (more than LONG values) in three passes over memory
+#
+# order_statistics above reads a long selection four times besides the sums (the bracket pass,
+# the inlier count, the two filtered sums) and spends most of its time in a branch per value.
+# Here each pass does the most it can with what the passes before it found, and the values are
+# gathered eight at a time (tiltlog.metrics.lanes): pass 1 sums, counts the values below each
+# quartile's bracket and keeps those inside it, and keeps every value outside a bracket of
+# the Tukey fences (with its index) — so once the quartiles are known, the fences, the inlier
+# count and the very outliers are known without another pass; pass 2 sums (x − mean)² and the
+# inliers (skipping the known outliers); pass 3 sums the inliers' (x − inlier mean)² and finds
+# the extremes. Whatever the sample does not bracket (an unlucky sample, an overflow) falls
+# back to the code above: the numbers are the same either way, only slower.
+
+LONG = 65536
+
+
 @jit
-def summary(a, lo, n, out):
+def sum_block(a, start, size):
+    return lanes.block_sum(a, start, size)
+
+
+@jit
+def square_block(a, start, size, centre):
+    return lanes.block_square_sum(a, start, size, centre)
+
+
+@jit
+def walker(n):
+    # numpy's pairwise sum of n values (total above) as a walk: walk_next hands out its
+    # blocks left to right, doing the recursion's joins on the way, walk_push takes each
+    # block's sum, walk_total gives the sum
+    s_lo, s_n = np.empty(192, np.int64), np.empty(192, np.int64)
+    s_join = np.empty(192, np.bool_)
+    s_lo[0], s_n[0], s_join[0] = 0, n, False
+    return s_lo, s_n, s_join, np.empty(96), np.array([1, 0], np.int64)
+
+
+@jit
+def walk_next(w):
+    # the next block (start, size), or (-1, 0) after the last (a walk is complete only once
+    # this has been returned: the last joins are made on the way to it)
+    s_lo, s_n, s_join, partial, state = w
+    sp, rp = state[0], state[1]
+    while sp > 0:
+        sp -= 1
+        start, size, join = s_lo[sp], s_n[sp], s_join[sp]
+        if join:
+            rp -= 1
+            partial[rp - 1] = partial[rp - 1] + partial[rp]
+        elif size <= 128:
+            state[0], state[1] = sp, rp
+            return start, size
+        else:
+            half = size // 2
+            half -= half % 8
+            s_lo[sp], s_n[sp], s_join[sp] = start, size, True
+            s_lo[sp + 1], s_n[sp + 1], s_join[sp + 1] = start + half, size - half, False
+            s_lo[sp + 2], s_n[sp + 2], s_join[sp + 2] = start, half, False
+            sp += 3
+    state[0], state[1] = sp, rp
+    return -1, 0
+
+
+@jit
+def walk_push(w, value):
+    partial, state = w[3], w[4]
+    partial[state[1]] = value
+    state[1] += 1
+
+
+@jit
+def walk_total(w):
+    return 0.0 + w[3][0]
+
+
+BRACKET_SAMPLE = 16384  # values in the strided sample that brackets the quartiles
+
+
+@jit
+def bracket_margin():
+    # ranks either side of a quartile's place in the sample: ~7 standard deviations of a
+    # sample quantile's rank
+    return 3 * int(math.sqrt(BRACKET_SAMPLE)) + 2
+
+
+@jit
+def sample_brackets(values, n, ranks):
+    # (low1, high1, low3, high3): a strided sample's order statistics around each quartile's
+    # rank, a margin of ~7 standard deviations of a sample quantile's rank either side (as
+    # order_statistics)
+    size, margin = BRACKET_SAMPLE, bracket_margin()
+    sample = np.empty(size)
+    for j in range(size):
+        sample[j] = values[(j * n) // size]
+    bounds = np.empty(4)
+    for q in range(2):
+        first = (ranks[2 * q] * size) // n - margin
+        last = (ranks[2 * q + 1] * size) // n + margin + 1
+        wanted = np.array([max(first, 0), min(last, size - 1)])
+        pair = narrow(sample.copy(), wanted)
+        bounds[2 * q] = pair[0] if first >= 0 else -np.inf
+        bounds[2 * q + 1] = pair[1] if last < size else np.inf
+    return bounds
+
+
+@jit
+def scan_tail(a, lo, hi, bounds, kept1, count1, kept3, count3, far, far_at, far_count, check):
+    # scan_block's counts, kept and far values and unwrap changes for a[lo:hi] one by one
+    below1 = below3 = bad = 0
+    for i in range(lo, hi):
+        x = a[i]
+        below1 += x < bounds[0]
+        below3 += x < bounds[2]
+        if (x >= bounds[0]) & (x <= bounds[1]):
+            kept1[count1] = x
+            count1 += 1
+        if (x >= bounds[2]) & (x <= bounds[3]):
+            kept3[count3] = x
+            count3 += 1
+        if (x < bounds[4]) | (x > bounds[5]):
+            far[far_count] = x
+            far_at[far_count] = i
+            far_count += 1
+        if check and i >= 1:
+            dd = x - a[i - 1]
+            bad += (not (abs(dd) < 180.0)) | (x == 0.0)
+    return below1, below3, count1, count3, far_count, bad
+
+
+@jit
+def select_between(values, low, high, targets):
+    # sorted(values)[targets] for values all inside [low, high] and two targets: one histogram
+    # of 4096 bins over the bracket, the values of the bins holding the targets kept, and only
+    # those sorted (narrow when the bracket is degenerate or a bin holds too many: ties)
+    bins = 4096
+    width = high - low
+    scale = bins / width if width > 0.0 else 0.0
+    if not (0.0 < scale < np.inf):
+        return narrow(values.copy(), targets)
+    counts = np.zeros(bins + 1, np.int64)
+    for i in range(values.shape[0]):
+        counts[int((values[i] - low) * scale)] += 1
+    counts[bins - 1] += counts[bins]  # high itself, or a rounding up to it
+    seen, b = 0, 0
+    while seen + counts[b] <= targets[0]:
+        seen += counts[b]
+        b += 1
+    first, below = b, seen
+    while seen + counts[b] <= targets[1]:
+        seen += counts[b]
+        b += 1
+    size = 0
+    for j in range(first, b + 1):
+        size += counts[j]
+    kept = np.empty(size)
+    m = 0
+    for i in range(values.shape[0]):
+        x = values[i]
+        j = min(int((x - low) * scale), bins - 1)
+        if first <= j and j <= b:
+            kept[m] = x
+            m += 1
+    if size > 4096:
+        return narrow(kept, targets - below)
+    ordered = np.sort(kept)
+    out = np.empty(2)
+    out[0], out[1] = ordered[targets[0] - below], ordered[targets[1] - below]
+    return out
+
+
+@jit
+def inlier_span(a, cursor, size, outliers, k, block):
+    # where the next `size` inliers from a[cursor] on are, the outliers being at the
+    # (ascending) indices outliers[k:]: (the array and start to read them at, a copy in
+    # `block` when outliers fall among them; the cursor after them; the next k)
+    end = cursor + size
+    first = k
+    while k < outliers.shape[0] and outliers[k] < end:
+        end += 1
+        k += 1
+    if k == first:
+        return a, cursor, end, k
+    got, p = 0, cursor
+    for j in range(first, k + 1):
+        stop = outliers[j] if j < k else end
+        block[got : got + stop - p] = a[p:stop]
+        got += stop - p
+        p = stop + 1
+    return block, 0, end, k
+
+
+@jit
+def long_summary(a, lo, n, out, scratch, check):
+    # summary() of a[lo:lo + n] for n > LONG; returns how many unwrap changes pass 1 saw in
+    # a[lo:lo + n] (with `check`), or -1 when it fell back to summary_short
+    out[COUNT] = n
+    ranks, gammas = quartile_ranks(n)
+    values = a[lo : lo + n]
+    b4 = sample_brackets(values, n, ranks)
+    low1, high1, low3, high3 = b4[0], b4[1], b4[2], b4[3]
+    bounds = np.empty(6)
+    bounds[:4] = b4
+    # every fence the quartiles in their brackets can give lies in [below, above] or beyond
+    bounds[4] = high1 - TUKEY_K * (low3 - high1)
+    bounds[5] = low3 + TUKEY_K * (low3 - high1)
+    room = scratch.shape[0] // 4
+    kept1, kept3 = scratch[:room], scratch[room : 2 * room]
+    far, far_at = scratch[2 * room : 3 * room], scratch[3 * room : 4 * room].view(np.int64)
+    # pass 1
+    w = walker(n)
+    below1 = below3 = count1 = count3 = far_count = bad = 0
+    overflow = False
+    while True:
+        s, z = walk_next(w)
+        if z == 0:
+            break
+        if z < 8 or max(count1, count3, far_count) + z > room:
+            overflow = True
+            break
+        r = lanes.scan_block(a, lo + s, z, bounds, kept1, count1, kept3, count3, far, far_at,
+                             far_count, check)  # fmt: skip
+        walk_push(w, r[0])
+        below1 += r[1]
+        below3 += r[2]
+        count1, count3, far_count = r[3], r[4], r[5]
+        bad += r[6]
+        tail = z - z % 8
+        if check and lo + s == 0:  # scan_block starts its check at index 1
+            for i in range(1, tail):
+                dd = a[i] - a[i - 1]
+                bad += (not (abs(dd) < 180.0)) | (a[i] == 0.0)
+        if tail < z:
+            t = scan_tail(a, lo + s + tail, lo + s + z, bounds, kept1, count1, kept3, count3,
+                          far, far_at, far_count, check)  # fmt: skip
+            below1 += t[0]
+            below3 += t[1]
+            count1, count3, far_count = t[2], t[3], t[4]
+            bad += t[5]
+    if overflow:
+        summary_short(a, lo, n, out)
+        return -1
+    mean = walk_total(w) / n
+    out[MEAN] = mean
+    if mean != mean and has_nan(a, lo, n):  # a NaN makes every figure NaN, as in numpy
+        out[STD:] = np.nan
+        out[N_INLIERS] = 0.0
+        return bad
+    if not (below1 <= ranks[0] and ranks[1] < below1 + count1
+            and below3 <= ranks[2] and ranks[3] < below3 + count3):  # fmt: skip
+        summary_short(a, lo, n, out)  # an unlucky sample
+        return -1
+    pair1 = select_between(kept1[:count1], low1, high1, ranks[0:2] - below1)
+    pair3 = select_between(kept3[:count3], low3, high3, ranks[2:4] - below3)
+    q1 = lerp(pair1[0], pair1[1], gammas[0])
+    q3 = lerp(pair3[0], pair3[1], gammas[1])
+    spread = q3 - q1
+    fence_low, fence_high = q1 - TUKEY_K * spread, q3 + TUKEY_K * spread
+    if not (fence_low <= bounds[4] and fence_high >= bounds[5]):
+        summary_short(a, lo, n, out)  # the far values need not hold every outlier
+        return -1
+    outliers = np.empty(far_count, np.int64)
+    m = 0
+    for i in range(far_count):
+        x = far[i]
+        outliers[m] = far_at[i]
+        m += (x < fence_low) | (x > fence_high)
+    outliers = outliers[:m]
+    count = n - m
+    out[Q1], out[Q3] = q1, q3
+    out[N_INLIERS] = count
+    # pass 2: the deviations of every value and the inliers' sum, side by side
+    block = np.empty(128)
+    w = walker(n)
+    inl = walker(count)
+    cs, cz = walk_next(inl)
+    cursor, k = lo, 0
+    while True:
+        s, z = walk_next(w)
+        if z == 0:
+            break
+        walk_push(w, lanes.block_square_sum(a, lo + s, z, mean))
+        while cz > 0 and cursor < lo + s + z:
+            source, at, cursor, k = inlier_span(a, cursor, cz, outliers, k, block)
+            walk_push(inl, lanes.block_sum(source, at, cz))
+            cs, cz = walk_next(inl)
+    while cz > 0:
+        source, at, cursor, k = inlier_span(a, cursor, cz, outliers, k, block)
+        walk_push(inl, lanes.block_sum(source, at, cz))
+        cs, cz = walk_next(inl)
+    out[STD] = math.sqrt(walk_total(w) / max(n - 1, 0))
+    inlier_mean = walk_total(inl) / count
+    out[INLIER_MEAN] = inlier_mean
+    # pass 3: the inliers' deviations, and the extremes (of the inliers and the outliers)
+    inl = walker(count)
+    cursor, k = lo, 0
+    smallest = largest = a[lo]
+    for i in range(far_count):
+        smallest = min(smallest, far[i])
+        largest = max(largest, far[i])
+    while True:
+        cs, cz = walk_next(inl)
+        if cz == 0:
+            break
+        source, at, cursor, k = inlier_span(a, cursor, cz, outliers, k, block)
+        walk_push(inl, lanes.block_square_sum(source, at, cz, inlier_mean))
+        low, high = lanes.block_extremes(source, at, cz)
+        smallest = min(smallest, low)
+        largest = max(largest, high)
+    out[INLIER_STD] = math.sqrt(walk_total(inl) / max(count - 1, 0))
+    # equal extremes: +0.0 (numpy's ptp) whichever zeros they are
+    out[PTP] = largest - smallest if largest != smallest else largest - largest
+    return bad
+
+
+@jit
+def summary(a, lo, n, out, scratch):
+    if n > LONG:
+        long_summary(a, lo, n, out, scratch, False)
+    else:
+        summary_short(a, lo, n, out)
+
+
+@jit
+def summary_short(a, lo, n, out):
     out[COUNT] = n
     if n == 0:
         out[MEAN:] = np.nan
@@ -412,13 +726,41 @@ def unwrap_changes(x):
 
 
 @jit
+def unwrap_changes_in(x, lo, hi):
+    # unwrap_changes' count over the indices i in [lo, hi) (i ≥ 1)
+    changes = 0
+    for i in range(max(lo, 1), hi):
+        dd = x[i] - x[i - 1]
+        changes += (not (abs(dd) < 180.0)) | (x[i] == 0.0)
+    return changes
+
+
+@jit
 def summarise_row(row, flat, offsets, sets, workspace, out):
-    # the row unwrapped (into the workspace only when that changes it), then each set
+    # the row unwrapped (into the workspace only when that changes it), then each set. A
+    # first set of one long range checks the unwrap in its own first pass (the rest of the
+    # row apart), and is done again from the unwrapped row when the check finds a change.
     source = row
-    if unwrap_changes(row):
+    scratch = workspace[2]
+    done = 0
+    unwrapped = False
+    s = sets[0] if sets.shape[0] else -1
+    if s >= 0 and offsets[s + 1] - offsets[s] == 1:
+        lo, hi = flat[offsets[s], 0], flat[offsets[s], 1]
+        if hi - lo > LONG:
+            bad = long_summary(row, lo, hi - lo, out[0], scratch, True)
+            if bad >= 0:
+                bad += unwrap_changes_in(row, 1, lo) + unwrap_changes_in(row, hi, row.shape[0])
+                done = 1
+                if bad > 0:
+                    done = 0
+                    unwrap_into(row, workspace[0])
+                    source = workspace[0]
+                    unwrapped = True
+    if done == 0 and not unwrapped and unwrap_changes(row):
         unwrap_into(row, workspace[0])
         source = workspace[0]
-    for j in range(sets.shape[0]):
+    for j in range(done, sets.shape[0]):
         s = sets[j]
         if s < 0:
             out[j, :] = np.nan
@@ -426,7 +768,7 @@ def summarise_row(row, flat, offsets, sets, workspace, out):
         first, last = offsets[s], offsets[s + 1]
         if last - first == 1:
             lo, hi = flat[first, 0], flat[first, 1]
-            summary(source, lo, hi - lo, out[j])
+            summary(source, lo, hi - lo, out[j], scratch)
             continue
         at = 0
         gathered = workspace[1]
@@ -434,7 +776,7 @@ def summarise_row(row, flat, offsets, sets, workspace, out):
             for m in range(flat[r, 0], flat[r, 1]):
                 gathered[at] = source[m]
                 at += 1
-        summary(gathered, 0, at, out[j])
+        summary(gathered, 0, at, out[j], scratch)
 
 
 @jit
@@ -472,3 +814,50 @@ def error_stats(values, truth, error, out, first, last):
         out[i, 0] = math.sqrt(square_sum(error, 0, n) / n)
         out[i, 1] = np.nan if nan else (largest if n else np.nan)
         out[i, 2] = plain_sum(error, 0, n) / n
+
+
+@jit
+def error_stats_blocks(values, truth, error, out, first, last):
+    # RMSE, max |error| and mean error of each row against the truth, the error
+    # wrapped_difference(row, truth): each of numpy's pairwise blocks of the error computed
+    # into a block of scratch and summed (and squared and summed) there, one pass over the row
+    n = values.shape[1]
+    block = error[:128]
+    for i in range(first, last):
+        row = values[i]
+        largest = 0.0
+        nan = False
+        if n < 8:  # below 8 values the lanes do not apply: as error_stats always was
+            for m in range(n):
+                e = mod_360((row[m] - truth[m]) + 180.0) - 180.0
+                error[m] = e
+                size = abs(e)
+                if size > largest:
+                    largest = size
+                if e != e:
+                    nan = True
+            out[i, 0] = math.sqrt(square_sum(error, 0, n) / n)
+            out[i, 1] = np.nan if nan else (largest if n else np.nan)
+            out[i, 2] = plain_sum(error, 0, n) / n
+            continue
+        squares, sums = walker(n), walker(n)
+        while True:
+            s, z = walk_next(squares)
+            if z == 0:
+                break
+            walk_next(sums)
+            estimate, true = row[s : s + z], truth[s : s + z]  # indexed from 0: no wraparound
+            for m in range(z):
+                e = mod_360((estimate[m] - true[m]) + 180.0) - 180.0
+                block[m] = e
+                size = abs(e)
+                if size > largest:
+                    largest = size
+                if e != e:
+                    nan = True
+            walk_push(squares, lanes.block_square_sum(block, 0, z, 0.0))
+            walk_push(sums, lanes.block_sum(block, 0, z))
+        walk_next(sums)  # its last joins
+        out[i, 0] = math.sqrt(walk_total(squares) / n)
+        out[i, 1] = np.nan if nan else largest
+        out[i, 2] = walk_total(sums) / n

@@ -13,11 +13,15 @@ definition, and what small inputs use, since loading numba costs ~0.3 s. ``numba
 threads (the loops release the GIL), reproducing numpy's own algorithms:
 its pairwise float sum (blocks of ≤ 128 with 8 accumulators, the halves cut at multiples of 8),
 np.mod's floored remainder, np.unwrap's running correction, and np.percentile's `_lerp`. Order
-statistics are exact whatever finds them; here a strided sample brackets each quartile's rank,
-one pass counts the values below the bracket and keeps the few inside, and only those are
-narrowed (a histogram) and sorted. np.unwrap is not applied where it would change nothing (no
-jump of 180° or more, no -0.0). tests/metrics/test_kernels.py holds the two backends to
-equality.
+statistics are exact whatever finds them; here a strided sample brackets each quartile's rank
+and each Tukey fence, so that a long selection takes three passes over memory: one sums, counts
+the values below each quartile's bracket and keeps those inside it and those beyond the fences'
+brackets (eight at a time, tiltlog.metrics.lanes), after which the quartiles, fences, inlier
+count and the outliers themselves are known; one sums the squared deviations and the inliers;
+one the inliers' squared deviations. Whatever the sample fails to bracket falls back to a
+slower path with the same numbers. np.unwrap is not applied where it would change nothing (no
+jump of 180° or more, no -0.0), which the first pass over a row's first selection checks on
+the way. tests/metrics/test_kernels.py holds the two backends to equality.
 """
 
 from __future__ import annotations
@@ -99,15 +103,16 @@ def summaries(
 PARALLEL_WORK = 2_000_000
 
 _workspaces: dict[tuple[int, int], np.ndarray] = {}
+WORKSPACE_ROWS = 3
 
 
 def _on_threads(k: int, n: int, call, *, scratch: bool = True) -> None:
     """call(workspace slot, first row, last row) over rows [0, k), split among the usable cores
-    when the work is large, each thread with its own scratch (2, n) slot."""
+    when the work is large, each thread with its own scratch (WORKSPACE_ROWS, n) slot."""
     from tiltlog.kalman import usable_cores
 
     threads = max(1, min(k, usable_cores())) if k * n >= PARALLEL_WORK else 1
-    slots = _workspace(threads, n) if scratch else np.empty((threads, 2, 0))
+    slots = _workspace(threads, n) if scratch else np.empty((threads, WORKSPACE_ROWS, 0))
     try:
         _split(call, slots, k, threads)
     finally:
@@ -139,15 +144,16 @@ def _split(call, slots: np.ndarray, k: int, threads: int) -> None:
 
 
 def _workspace(slots: int, n: int) -> np.ndarray:
-    """(slots, 2, n) scratch for unwrapped and gathered rows, kept for the next call of the
-    same size: a fresh 30 MB buffer costs its page faults again (tens of ms) every call. A
-    call made while another thread holds it gets a fresh one."""
+    """(slots, 3, n) scratch for unwrapped and gathered rows and a long summary's kept values
+    (tiltlog.metrics.compiled.long_summary), kept for the next call of the same size: a fresh
+    30 MB buffer costs its page faults again (tens of ms) every call, though only what a call
+    touches is ever resident. A call made while another thread holds it gets a fresh one."""
     key = (max(slots, 1), n)
     if not _workspace_lock.acquire(blocking=False):
-        return np.empty((key[0], 2, n))
+        return np.empty((key[0], WORKSPACE_ROWS, n))
     if key not in _workspaces:
         _workspaces.clear()  # one size at a time: a sweep calls with one n
-        _workspaces[key] = np.empty((key[0], 2, n))
+        _workspaces[key] = np.empty((key[0], WORKSPACE_ROWS, n))
     return _workspaces[key]
 
 
@@ -249,6 +255,10 @@ def _summaries_numpy(values, sets, row_sets) -> np.ndarray:
     return out
 
 
+# the truth's error statistics in one pass over each row, block by block (error_stats_blocks),
+# or as before, the errors written out whole and summed from there (error_stats)
+ERRORS_IN_BLOCKS = True
+
 _kernels: dict | None = None
 
 
@@ -261,13 +271,20 @@ def _compiled() -> dict:
 
 
 def _build() -> dict:
+    # numba first through tiltlog.numba_start, whichever kernel loads first: its first cache
+    # load would otherwise import scipy.linalg (~0.5 s) for nothing
+    from tiltlog.numba_start import import_numba
+
+    import_numba()
     from tiltlog.metrics import compiled
 
     return {
         "summaries": compiled.summaries_kernel,
         "unwrap_rows": compiled.unwrap_rows_kernel,
         "row_means": compiled.row_means_kernel,
-        "error_stats": compiled.error_stats,
+        "error_stats": compiled.error_stats_blocks if ERRORS_IN_BLOCKS else compiled.error_stats,
+        "error_stats_plain": compiled.error_stats,
+        "error_stats_blocks": compiled.error_stats_blocks,
         "plain_sum": compiled.plain_sum,
         "order_statistics": compiled.order_statistics,
         "summary": compiled.summary,

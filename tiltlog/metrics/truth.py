@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlog.errors import DataError
-from tiltlog.estimation.angles import unwrap_deg
 from tiltlog.metrics import kernels
 
 
@@ -76,7 +75,10 @@ def _truth_side(t, truth, times, true, max_lag_s: float):
     ):
         return _last_truth[3]
     step = float(np.median(np.diff(times)))
-    side = step, _Lag(unwrap_deg(true), int(max_lag_s / step))
+    # np.unwrap's figures from the compiled loop where the work is large (an hour's truth:
+    # ~0.5 s in numpy), numpy's own below
+    unwrapped = kernels.unwrap_rows(true.reshape(1, -1))[0]
+    side = step, _Lag(unwrapped, int(max_lag_s / step))
     _last_truth = (t, truth, max_lag_s, side)
     return side
 
