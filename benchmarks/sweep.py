@@ -13,10 +13,16 @@ report), timed interleaved with its floor in the same run (benchmarks/harness.py
     values): target < 2 GB (the replay runs them in blocks within its --memory budget).
 (d) `tiltlog tune FILE` over 10 minutes at 1 kHz (315 configurations and the refinement):
     target ≤ 10 s; beside loading that file.
+(w) in this process: the start-up windows of (a)'s 100 configurations over an hour at 1 kHz
+    (tiltlog.metrics.noise.settled_windows, one compiled loop) beside the same windows one
+    configuration at a time in plain Python, as replay computed them before numba was loaded.
 
-The recordings are simulated once and kept in --cache (default /tmp/tiltlog-bench).
+The recordings are simulated once and kept in --cache (default /tmp/tiltlog-bench), or the
+sweep's file is given (--file). --against TREE also times each replay beside the same command
+run from another checkout of the package (say, a copy of the tree before a change), interleaved.
 
     .venv/bin/python benchmarks/sweep.py [--minutes 60] [--repeats 3] [--only a,b,c,d]
+        [--file F.mcap] [--against /tmp/old-tree]
 """
 
 from __future__ import annotations
@@ -52,12 +58,22 @@ def recording(cache: Path, name: str, minutes: float, seed: int) -> Path:
     return path
 
 
-def run(args: list[str]) -> None:
-    subprocess.run(args, check=True, stdout=subprocess.DEVNULL, cwd=HERE.parent)
+def run(args: list[str], cwd: Path = HERE.parent) -> None:
+    subprocess.run(args, check=True, stdout=subprocess.DEVNULL, cwd=cwd)
 
 
-def tiltlog(*args: str):
-    return lambda: run([PYTHON, "-m", "tiltlog", *args])
+def tiltlog(*args: str, tree: Path = HERE.parent):
+    """`python -m tiltlog ARGS` with the package of ``tree`` (run from there: -m imports it)."""
+    return lambda: run([PYTHON, "-m", "tiltlog", *args], cwd=tree)
+
+
+def against(tree: Path | None, name: str, args: list[str], repeats: int) -> None:
+    """The same replay from another checkout, beside this one's, interleaved."""
+    if tree is None:
+        return
+    result = compare(f"{name} ({tree})", tiltlog(*args, tree=tree),
+                     f"{name} (this tree)", tiltlog(*args), repeats=repeats)  # fmt: skip
+    print_comparison(result)
 
 
 def load_process(path: Path):
@@ -99,11 +115,11 @@ def kernel_seconds(path: Path, sweep: list[str], repeats: int) -> float:
     return best
 
 
-def peak_rss_gb(args: list[str]) -> float:
+def peak_rss_gb(args: list[str], cwd: Path = HERE.parent) -> float:
     """Peak resident memory of one child process (ru_maxrss of the waited-for child, KB)."""
     pid = os.fork()
     if pid == 0:
-        os.chdir(HERE.parent)
+        os.chdir(cwd)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, 1)
         os.execv(PYTHON, [PYTHON, *args])
@@ -113,7 +129,7 @@ def peak_rss_gb(args: list[str]) -> float:
     return usage.ru_maxrss / 1e6  # KB -> GB
 
 
-def bench_sweep(path: Path, n: int, repeats: int) -> None:
+def bench_sweep(path: Path, n: int, repeats: int, tree: Path | None = None) -> None:
     configs = 100
     print(f"\n(a) replay, {n} samples × {configs} configurations, whole process:")
     result = compare("load the samples (process)", load_process(path),
@@ -130,22 +146,27 @@ def bench_sweep(path: Path, n: int, repeats: int) -> None:
           f"sample·configuration — target ≤ 5; "
           f"{(result.subject.best - result.baseline.best) / kernel:.2f}× the kernel — "
           "target ≤ 3")  # fmt: skip
+    against(tree, "tiltlog replay, 100 configurations", ["replay", str(path), *SWEEP_100], repeats)
 
 
-def bench_single(path: Path, repeats: int) -> None:
+def bench_single(path: Path, repeats: int, tree: Path | None = None) -> None:
     print("\n(b) replay, one configuration, whole process:")
     result = compare("load the samples (process)", load_process(path),
                      "tiltlog replay --q 0.001", tiltlog("replay", str(path), "--q", "0.001"),
                      repeats=repeats)  # fmt: skip
     print_comparison(result)
     print("  target: ≤ 1.5× loading")
+    against(tree, "tiltlog replay --q 0.001", ["replay", str(path), "--q", "0.001"], repeats)
 
 
-def bench_memory(path: Path, n: int) -> None:
+def bench_memory(path: Path, n: int, tree: Path | None = None) -> None:
     print("\n(c) memory, 1000 configurations:")
     start = time.perf_counter()
     rss = peak_rss_gb(["-m", "tiltlog", "replay", str(path), *SWEEP_1000])
     took = time.perf_counter() - start
+    if tree is not None:
+        old = peak_rss_gb(["-m", "tiltlog", "replay", str(path), *SWEEP_1000], cwd=tree)
+        print(f"  the same from {tree}: peak RSS {old:.2f} GB")
     load = peak_rss_gb(["-c", "from tiltlog.recording.reader import open_recording; "
                               f"open_recording({str(path)!r}).load_samples()"])  # fmt: skip
     print(f"  tiltlog replay, 1000 configurations: peak RSS {rss:.2f} GB ({took:.0f} s, "
@@ -162,6 +183,36 @@ def bench_tune(path: Path, repeats: int) -> None:
     print("  target: ≤ 10 s")
 
 
+def bench_windows(repeats: int) -> None:
+    import numpy as np
+
+    from tiltlog.estimation.sweep import kalman_grid
+    from tiltlog.metrics import noise
+
+    configs = kalman_grid("1e-4:1e-2:10log", None, "0.003:0.3:10log")
+    dt = np.full(3_600_000, 0.001)
+    dt[0] = 0.0
+
+    def one_by_one():
+        noise._INDICES.clear()
+        steady, walk = noise._steady_gain_fn, noise._gain_walk
+        noise._steady_gain_fn, noise._gain_walk = (lambda: noise._steady_gain,
+                                                   lambda: noise._gain_walk_py)  # fmt: skip
+        try:
+            return [noise.kalman_convergence(0.001, c, n_samples=len(dt)).index for c in configs]
+        finally:
+            noise._steady_gain_fn, noise._gain_walk = steady, walk
+
+    def together():
+        noise._INDICES.clear()
+        return [w.first for w in noise.settled_windows(dt, [0], configs)]
+
+    assert one_by_one() == together()
+    print(f"\n(w) start-up windows of {len(configs)} configurations, in process:")
+    print_comparison(compare("one by one, plain Python", one_by_one, "settled_windows", together,
+                             repeats=repeats))  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0, help="length of the sweep's file")
@@ -169,18 +220,23 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--cache", type=Path, default=Path("/tmp/tiltlog-bench"))
     parser.add_argument("--only", default="a,b,c,d")
+    parser.add_argument("--file", type=Path, help="the sweep's recording (default: simulated)")
+    parser.add_argument("--against", type=Path, help="another checkout to time beside this one")
     args = parser.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     only = set(args.only.split(","))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-    path = recording(args.cache, "hour", args.minutes, seed=1)
-    n = samples_in(path)
+    if only & set("abc"):
+        path = args.file or recording(args.cache, "hour", args.minutes, seed=1)
+        n = samples_in(path)
     if "a" in only:
-        bench_sweep(path, n, args.repeats)
+        bench_sweep(path, n, args.repeats, args.against)
     if "b" in only:
-        bench_single(path, args.repeats)
+        bench_single(path, args.repeats, args.against)
     if "c" in only:
-        bench_memory(path, n)
+        bench_memory(path, n, args.against)
+    if "w" in only:
+        bench_windows(args.repeats)
     if "d" in only:
         bench_tune(recording(args.cache, "tune", args.tune_minutes, seed=2), args.repeats)
 

@@ -11,10 +11,11 @@ from mcap.reader import make_reader
 
 from tests.helpers.recordings import simulated_on_first_use
 from tiltlog.estimation.sweep import kalman_grid
+from tiltlog.kalman import usable_cores
 from tiltlog.outputs.replay_run import ReplayRequest, run_replay
 from tiltlog.outputs.report import format_results, results_json
 from tiltlog.recording.reader import open_recording
-from tiltlog.replay import ReplayOptions, prepare, replay_recording
+from tiltlog.replay import SCRATCH_ROWS, ReplayOptions, block_budget, prepare, replay_recording
 
 SMALL = 1 << 20  # the least budget: 20 s at 1 kHz with bias is 320 kB a configuration
 GRID = kalman_grid("1e-4:1e-2:4log", "0.001,0.01", "0.01,0.1")  # 16 configurations
@@ -45,7 +46,10 @@ def _blocks(recordings, name, budget):
 def test_a_sweep_cut_into_blocks_scores_as_one_block_and_as_each_alone(recordings, name):
     inputs, small, calls = _blocks(recordings, name, SMALL)
     _, large, _ = _blocks(recordings, name, 1 << 30)
-    fits = SMALL // (len(inputs.t) * 8)  # configurations of 8-byte samples within the budget
+    # configurations of 8-byte samples within what the budget leaves beside the columns
+    left = block_budget(inputs, {"gyro": np.empty(len(inputs.t)), "board": np.empty(len(inputs.t))},
+                        SMALL)  # fmt: skip
+    fits = max(1, left // (len(inputs.t) * 8))
     assert len(calls) == -(-16 // fits) > 1  # cut into several blocks ...
     assert [label for labels, _, _ in calls for label in labels] == list(small.labels)
     # ... and every figure is the same to the last bit as in one block
@@ -88,3 +92,15 @@ def test_the_outputs_stream_to_the_same_files_whatever_the_budget(recordings, tm
     topics = {topic for topic, _, _ in messages}
     assert {f"/replay/kalman_{i:02d}" for i in range(16)} | {"/replay/complementary"} <= topics
     assert csv.split(b"\n", 1)[0].count(b",replay_kalman_") == 16
+
+
+def test_the_budget_counts_the_columns_the_replay_holds(recordings):
+    inputs = prepare(open_recording(recordings("steps")))
+    n = len(inputs.t)
+    gyro = np.empty(n)
+    baselines = {"acc": inputs.acc_angle, "gyro": gyro}  # acc: the column itself, counted once
+    columns = sum(v.nbytes for v in vars(inputs).values() if isinstance(v, np.ndarray))
+    scratch = SCRATCH_ROWS * usable_cores() * n * 8
+    budget = 1 << 30
+    assert block_budget(inputs, baselines, budget) == budget - columns - gyro.nbytes - scratch
+    assert block_budget(inputs, baselines, 1 << 20) == 0  # less than the columns: one a block

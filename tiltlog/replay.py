@@ -50,9 +50,10 @@ from tiltlog.kalman import (
     board_gyro_rate,
     board_replica,
     kalman_filter,
+    usable_cores,
 )
 from tiltlog.metrics.holds import Hold, HoldAccuracy, hold_accuracy_rows
-from tiltlog.metrics.noise import Window, settled_window
+from tiltlog.metrics.noise import Window, settled_window, settled_windows
 from tiltlog.metrics.references import recording_holds
 from tiltlog.metrics.registry import (
     METRICS,
@@ -208,10 +209,12 @@ def prepare(recording: Recording) -> ReplayInputs:
     session = Session.from_metadata(recording.session)
     t = samples.time_s
     truth_rec = recording.load_truth()
+    recording.release_payload()  # the columns are loaded: the frames need not stay in memory
     truth = None
     if truth_rec is not None and len(truth_rec.angle_deg):
         truth, _rate = truth_rec.aligned_to(samples.device_time_ns)
-    return ReplayInputs(
+    del truth_rec
+    inputs = ReplayInputs(
         path=recording.path,
         session=session,
         device=device,
@@ -234,6 +237,8 @@ def prepare(recording: Recording) -> ReplayInputs:
         samples_lost_to_damage=sum(x.count or 0 for x in recording.sample_losses()),
         file_problems=tuple(recording.problems()),
     )
+    return_freed_memory()
+    return inputs
 
 
 def replay_recording(
@@ -446,18 +451,23 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
     # blocks small enough that a long sweep's bar moves (~PROGRESS_STEPS of them), never so
     # small that the filter loses its speed (it runs many configurations side by side)
     steps = max(MIN_BLOCK, -(-len(configs) // PROGRESS_STEPS))
-    budget = min(options.memory_budget_bytes, steps * max(1, n) * per_value)
+    budget = min(block_budget(inputs, baselines, options.memory_budget_bytes),
+                 steps * max(1, n) * per_value)  # fmt: skip
     sizes = block_sizes(len(configs), n, bytes_per_value=per_value, budget_bytes=budget)
     run = _KalmanRun(labels=labels)
     per_estimate = [name for name in names if METRICS[name].per_estimate]
-    buffers = None
+    # one allocation for every block (a smaller one uses its first rows): a new one for a
+    # block of another size would be allocated while the last is still held
+    buffers = None if keep else _block_buffers(n, max(sizes), with_bias, options.precision)
     lo = 0
     for size in sizes:
         block_configs, block_labels = configs[lo : lo + size], labels[lo : lo + size]
-        if keep or buffers is None or buffers[0].shape[0] != size:
-            buffers = _block_buffers(n, size, with_bias, options.precision)
+        if keep:
+            rows = _block_buffers(n, size, with_bias, options.precision)
+        else:
+            rows = tuple(None if b is None else b[:size] for b in buffers)
         angle, bias, final_bias = filter_rows(inputs, block_configs, precision=options.precision,
-                                              unwrap=unwrap, buffers=buffers)  # fmt: skip
+                                              unwrap=unwrap, buffers=rows)  # fmt: skip
         run.final_bias.update(zip(block_labels, final_bias.tolist()))
         metric_inputs = _metric_inputs(inputs, EstimateBlock(block_labels, angle), windows,
                                        truth, lookup=baselines)  # fmt: skip
@@ -482,6 +492,42 @@ def _kalman_blocks(inputs, options, labels, unwrap, windows, truth, names, basel
         filtering.advance(size)
         lo += size
     return run
+
+
+def block_budget(inputs: ReplayInputs, baselines: dict, budget: int) -> int:
+    """What one block of a sweep's series may take: the memory budget less what the replay
+    holds whatever the sweep (the recording's columns, the baselines, the metrics' scratch),
+    so that the whole replay, not its blocks alone, follows ``--memory``. At least one
+    configuration a block runs however little is left (block_sizes)."""
+    arrays = {id(a): a for a in (*vars(inputs).values(), *baselines.values())
+              if isinstance(a, np.ndarray)}  # fmt: skip
+    held = sum(a.nbytes for a in arrays.values())
+    held += SCRATCH_ROWS * usable_cores() * len(inputs.t) * 8
+    return max(0, budget - held)
+
+
+# float64 rows of scratch per core the metric kernels keep while a sweep runs (the noise
+# kernels' workspace: unwrapped, gathered and kept values, tiltlog.metrics.kernels._workspace)
+SCRATCH_ROWS = 3
+
+
+def return_freed_memory() -> None:
+    """Hands the C heap's free pages back to the system (glibc's malloc_trim): the loader's
+    thousands of freed batches stay resident otherwise (half a gigabyte an hour at 1 kHz) and
+    count against the memory budget as if still in use. Nothing where that call is missing."""
+    global _malloc_trim
+    if _malloc_trim is None:
+        try:
+            import ctypes
+
+            _malloc_trim = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _malloc_trim = False
+    if _malloc_trim:
+        _malloc_trim(0)
+
+
+_malloc_trim = None
 
 
 @dataclass(frozen=True)
@@ -632,15 +678,12 @@ def noise_windows(
     starts = [s.lo for s in inputs.spans]
     board = settled_window(inputs.dt, starts, [board_config(s.device) for s in inputs.spans])
     windows, unsettled = {}, []
-    by_config: dict[KalmanConfig, Window] = {}
+    # every configuration's start-up at once (a sweep's hundreds in one compiled loop)
+    distinct = list(dict.fromkeys(c for name in estimates if (c := kalman.get(name)) is not None))
+    by_config = dict(zip(distinct, settled_windows(inputs.dt, starts, distinct)))
     for name in estimates:
         config = kalman.get(name)
-        if config is None:
-            window = board
-        else:
-            if config not in by_config:
-                by_config[config] = settled_window(inputs.dt, starts, [config] * len(starts))
-            window = by_config[config]
+        window = board if config is None else by_config[config]
         if window.count < n / 2:  # too short to leave the start-up out
             unsettled.append((name, float(np.sum(inputs.dt[: window.first]))))
             window = Window.everything(n)
@@ -755,24 +798,34 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
         return None
     board = inputs.board_angle.astype(np.float32)
     matches = []
+    ticks = {}  # span -> the board's dt in µs, for both precisions
     for precision in ("float32", "float64"):
+        if matches and matches[0].identical == n:
+            break  # float32 matched every sample: float64 can at best tie, and a tie is float32's
         replayed = np.empty(n, dtype=np.float32)  # the board sends float32 angles
-        for span in inputs.spans:
+        for k, span in enumerate(inputs.spans):
             lo, hi = span.lo, span.hi
             if hi == lo:
                 continue
-            acc, rate, dt = _board_inputs(inputs, span, precision)
+            if k not in ticks:
+                ticks[k] = _board_ticks(inputs, span)
+            acc, rate, dt = _board_inputs(inputs, span, precision, ticks[k])
             config = board_config(span.device)
             replayed[lo:hi] = board_replica(acc, rate, dt, config, precision=precision)
-        diff = wrapped_difference(replayed, board)
         same = replayed == board
+        identical = int(np.count_nonzero(same))
+        if identical == n:  # every difference is wrap_deg(0.0) = 0.0
+            max_abs, rms = 0.0, 0.0
+        else:
+            diff = wrapped_difference(replayed, board)
+            max_abs, rms = float(np.max(np.abs(diff))), float(np.sqrt(np.mean(diff**2)))
         matches.append(
             BoardMatch(
                 precision=precision,
                 compared=n,
-                identical=int(np.count_nonzero(same)),
-                max_abs_diff_deg=float(np.max(np.abs(diff))),
-                rms_diff_deg=float(np.sqrt(np.mean(diff**2))),
+                identical=identical,
+                max_abs_diff_deg=max_abs,
+                rms_diff_deg=rms,
                 frames_lost=inputs.frames_lost,
                 samples_lost_to_damage=inputs.samples_lost_to_damage,
                 per_boot=tuple(
@@ -784,20 +837,26 @@ def board_reproduction(inputs: ReplayInputs) -> BoardMatch | None:
     return max(matches, key=lambda m: (m.identical, -m.max_abs_diff_deg))
 
 
+def _board_ticks(inputs: ReplayInputs, span: DeviceSpan) -> np.ndarray:
+    """dt in µs over one boot as the board's loop takes it: ticks_diff of its own µs clock,
+    not the host's unwrap."""
+    t_us = inputs.t_us[span.lo : span.hi].astype(np.int64)
+    period = span.device.ticks_period
+    dt_us = np.diff(t_us, prepend=t_us[:1]) % period
+    dt_us[dt_us > period // 2] -= period
+    return np.maximum(dt_us, 1)
+
+
 def _board_inputs(
-    inputs: ReplayInputs, span: DeviceSpan, precision: str
+    inputs: ReplayInputs, span: DeviceSpan, precision: str, dt_us: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The board filter's inputs (acc angle, rate, dt) over one boot as an RP2040 computes them
     (float32) or as the simulator's CPython does (float64), from the raw counts, that boot's
-    calibration and the board's own ticks."""
+    calibration and the board's own ticks (``dt_us``, _board_ticks, when already known)."""
     device = span.device
     raw = inputs.raw[span.lo : span.hi]
-    # dt as the board's loop takes it: ticks_diff of its own µs clock, not the host's unwrap
-    t_us = inputs.t_us[span.lo : span.hi].astype(np.int64)
-    period = device.ticks_period
-    dt_us = np.diff(t_us, prepend=t_us[:1]) % period
-    dt_us[dt_us > period // 2] -= period
-    dt_us = np.maximum(dt_us, 1)
+    if dt_us is None:
+        dt_us = _board_ticks(inputs, span)
     if precision == "float64":
         # the firmware's own formulas in Python floats: units.py follows them exactly
         lo, hi = span.lo, span.hi
@@ -824,7 +883,9 @@ def saturation_warnings(inputs: ReplayInputs) -> list[str]:
         ("accelerometer", slice(units.AX, units.AZ + 1), f"{accel} g"),
     ):
         block = inputs.raw[:, cols]
-        clipped = int(np.count_nonzero(np.any((block >= 32767) | (block <= -32768), axis=1)))
+        clipped = 0
+        if len(block) and (block.max() >= 32767 or block.min() <= -32768):  # (rare: count)
+            clipped = int(np.count_nonzero(np.any((block >= 32767) | (block <= -32768), axis=1)))
         if clipped:
             out.append(
                 f"The {name} saturated on {clipped} samples (its range is {full_scale}): "

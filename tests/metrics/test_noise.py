@@ -8,6 +8,7 @@ from tests.metrics import baseline
 from tests.metrics.same import same
 from tiltlog.errors import DataError
 from tiltlog.kalman import KalmanConfig
+from tiltlog.metrics import noise
 from tiltlog.metrics.noise import (
     Window,
     kalman_convergence,
@@ -15,6 +16,7 @@ from tiltlog.metrics.noise import (
     noise_stats_rows,
     settled_mask,
     settled_window,
+    settled_windows,
 )
 
 
@@ -114,3 +116,70 @@ def test_settled_window_is_the_settled_mask():
     assert np.array_equal(window.mask(), expected)
     assert np.array_equal(settled_mask(dt, starts, configs), expected)
     assert window.first == int(np.argmax(expected)) and window.count == int(expected.sum())
+
+
+def python_convergence(monkeypatch, step, config, n):
+    """kalman_convergence's index with its plain-Python loops, whatever numba has loaded."""
+    with monkeypatch.context() as patch:
+        patch.setattr(noise, "_steady_gain_fn", lambda: noise._steady_gain)
+        patch.setattr(noise, "_gain_walk", lambda: noise._gain_walk_py)
+        return kalman_convergence(step, config, n_samples=n).index
+
+
+def random_configs(rng, count):
+    """Configurations over many decades, as a sweep's grid may reach."""
+    values = 10.0 ** rng.uniform([-6, -7, -4], [0, 0, 1], (count, 3))
+    return [KalmanConfig(q_angle=a, q_bias=b, r_measure=c) for a, b, c in values.tolist()]
+
+
+EDGE_CONFIGS = [
+    KalmanConfig(q_angle=1e-9, q_bias=1e-9, r_measure=100.0),  # steady gain: 100 000 steps
+    KalmanConfig(q_angle=1e3, q_bias=1e3, r_measure=1e-6),  # settles at once
+    KalmanConfig(q_angle=0.03000000000000001),  # a log grid's default, a config of its own
+]
+
+
+@pytest.mark.parametrize(
+    "step, n",
+    [*((s, n) for s in (0.001, 0.01, 0.0049, 0.5) for n in (2, 3, 40, 5000, 60_000)),
+     (1e-6, 40)],  # (a gain that settles in no step budget: the steady loop's cap)
+)  # fmt: skip
+def test_the_compiled_batch_is_the_python_convergence(monkeypatch, step, n):
+    """The convergence index of each configuration, bit for bit kalman_convergence's
+    plain-Python loops: a short recording (n = 2, 3, 40: the gain never repeats), gains that
+    never come within the tolerance, a fixed point reached at once."""
+    pytest.importorskip("numba")
+    configs = [*random_configs(np.random.default_rng(int(step * 1e6) + n), 6), *EDGE_CONFIGS]
+    got = noise._batch_indices(noise._compiled_batch(), step, configs, n)
+    assert got == [python_convergence(monkeypatch, step, c, n) for c in configs]
+
+
+def test_settled_windows_are_each_configurations_settled_window(monkeypatch):
+    rng = np.random.default_rng(6)
+    dt = 0.001 + rng.uniform(-1e-5, 1e-5, 30_000)
+    starts = [0, 12_000, 12_001, 20_000]
+    configs = [*random_configs(rng, noise.COMPILE_FROM + 4), *CONFIGS]  # compiled: a sweep
+    noise._INDICES.clear()
+    windows = settled_windows(dt, starts, configs)
+    noise._INDICES.clear()
+    with monkeypatch.context() as patch:  # one at a time, in Python
+        patch.setattr(noise, "COMPILE_FROM", 10**9)
+        patch.setattr(noise, "_compiled_batch", lambda: None)
+        expected = [settled_window(dt, starts, [c] * len(starts)) for c in configs]
+    assert windows == expected
+    assert np.array_equal(windows[-4].mask(), baseline.settled_mask(dt, starts, [CONFIGS[0]] * 4))
+
+
+def test_a_gain_that_repeats_away_from_the_steady_gain_is_the_python_convergence(monkeypatch):
+    """The steady loop stops at its cap before it converges, the filter's gain reaches its
+    fixed point later (1.23 M steps), more than 1 % away: the gain never settles."""
+    pytest.importorskip("numba")
+    step, n = 1.343771402710122e-05, 1_300_000
+    config = KalmanConfig(q_angle=0.018484386011927947, q_bias=0.012054601232843557,
+                          r_measure=31.03484721522613)  # fmt: skip
+    k0, _ = noise._steady_gain(step, config.q_angle * step, config.q_bias * step, 31.03484721522613)
+    last, fixed = noise._gain_walk()(step, config.q_angle, config.q_bias, config.r_measure, n,
+                                     0.01 * k0, k0)  # fmt: skip
+    assert fixed == fixed and abs(fixed - k0) > 0.01 * k0  # the case this test is about
+    got = noise._batch_indices(noise._compiled_batch(), step, [config], n)
+    assert got == [python_convergence(monkeypatch, step, config, n)] == [n]

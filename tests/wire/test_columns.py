@@ -83,3 +83,32 @@ def test_partial_frame_buffer_is_refused():
 def test_empty_buffer_gives_empty_columns():
     cols = decode(b"")
     assert len(cols.seq) == 0 and cols.raw.shape == (0, len(bp.RAW_FIELDS))
+
+
+def aligned_by_hand(truth_ns, angle, sample_ns):
+    """Each sample's truth by a plain search: the first sample at each TRUTH frame's time."""
+    out = np.full(len(sample_ns), np.nan)
+    for t, a in zip(truth_ns.tolist(), angle.tolist()):
+        hits = np.flatnonzero(sample_ns == t)
+        if hits.size:
+            out[hits[0]] = a
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.integers(0, 40), min_size=0, max_size=30),  # sample time steps (0: a repeat)
+    st.data(),
+)
+def test_truth_aligned_to_the_samples_is_the_plain_match(steps, data):
+    sample_ns = np.cumsum(np.asarray(steps, dtype=np.int64)) * 1000
+    keep = data.draw(st.lists(st.booleans(), min_size=len(steps), max_size=len(steps)))
+    truth_ns = sample_ns[np.asarray(keep, dtype=bool)] if steps else sample_ns
+    if data.draw(st.booleans()):
+        truth_ns = sample_ns.copy()  # every frame there: the common case
+    angle = np.arange(len(truth_ns), dtype=np.float64) * 0.5
+    truth = bulk.TruthColumns(truth_ns, angle, -angle)
+    got, rate = truth.aligned_to(sample_ns)
+    want = aligned_by_hand(truth_ns, angle, sample_ns)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(rate, -want, equal_nan=True)

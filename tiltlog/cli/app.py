@@ -294,8 +294,9 @@ def replay(
         str,
         typer.Option(
             metavar="SIZE",
-            help="Memory for one block of a sweep's series (e.g. 512M, 4G): a sweep runs in "
-            "blocks of configurations this size.",
+            help="Memory for the replay's arrays (e.g. 512M, 4G): the recording's columns "
+            "and one block of a sweep's series; a sweep runs in blocks of configurations "
+            "that fit what the columns leave.",
         ),
     ] = "1G",
     restart_at_holds: Annotated[

@@ -15,9 +15,11 @@ import math
 
 from tiltlog.errors import ConfigError
 
-# What one replay may hold in the series of one block (each Kalman configuration's angle, and
-# its bias when written, 8 bytes a sample each). With the recording's own columns (~100 bytes a
-# sample) an hour at 1 kHz stays under 2 GB however many configurations are swept.
+# What one replay's arrays may take: the recording's columns (~120 bytes a sample with the
+# baselines), the metrics' scratch (48 bytes a sample on two cores) and one block of series
+# (each Kalman configuration's angle, and its bias when written, 8 bytes a sample each) in
+# what is left (tiltlog.replay.block_budget). An hour at 1 kHz peaks at ~1.4 GB with it
+# however many configurations are swept.
 DEFAULT_BUDGET_BYTES = 1 << 30
 MIN_BUDGET_BYTES = 1 << 20
 

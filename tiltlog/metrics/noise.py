@@ -14,7 +14,8 @@ The converged index is the sum of the two. For the defaults at 100 Hz that is ab
 With a constant dt (settled_mask's median step) the gain needs no filter run over the whole
 recording: the covariance recursion reaches a fixed point, bit for bit, after a few thousand
 steps, and from there on every gain is the same. A sweep asks this of hundreds of
-configurations over millions of samples.
+configurations over millions of samples: settled_windows() computes all their start-ups in one
+compiled loop (the same steps, bit for bit, as the plain-Python ones).
 
 The figures themselves come from :mod:`tiltlog.metrics.kernels`, for one series or for the
 rows of a block at once (:func:`noise_stats_rows`), with the same numbers either way.
@@ -26,7 +27,6 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -268,7 +268,9 @@ def _gain_walk():
         return _gain_walk_py
     if _compiled_gain_walk is None:
         try:
-            import numba
+            from tiltlog.numba_start import import_numba
+
+            numba = import_numba()
         except ImportError:
             return _gain_walk_py
         _compiled_gain_walk = numba.njit(cache=True, error_model="numpy")(_gain_walk_py)
@@ -293,10 +295,37 @@ def settled_window(
         lo, hi = bounds[k], bounds[k + 1]
         if config is None or hi <= lo:
             continue
-        end = min(lo + _convergence_index(steps[k], config, hi - lo), n)
+        end = min(lo + _convergence_indices(steps[k], (config,), hi - lo)[0], n)
         if end > lo:
             skipped.append((int(lo), int(end)))
     return Window(n, tuple(skipped))
+
+
+def settled_windows(
+    dt: np.ndarray, starts: Sequence[int], configs: Sequence[KalmanConfig]
+) -> list[Window]:
+    """settled_window(dt, starts, [config] * len(starts)) of each configuration, the same
+    windows, with the start-ups of all the configurations computed together (a sweep's)."""
+    n = len(dt)
+    starts = tuple(int(s) for s in starts)
+    bounds = [*starts, n]
+    steps = _boot_steps(dt, starts)
+    per_boot = []
+    for k in range(len(starts)):
+        lo, hi = bounds[k], bounds[k + 1]
+        per_boot.append(_convergence_indices(steps[k], configs, hi - lo) if hi > lo else None)
+    windows = []
+    for c in range(len(configs)):
+        skipped = []
+        for k, indices in enumerate(per_boot):
+            if indices is None:
+                continue
+            lo = bounds[k]
+            end = min(lo + indices[c], n)
+            if end > lo:
+                skipped.append((lo, end))
+        windows.append(Window(n, tuple(skipped)))
+    return windows
 
 
 def settled_mask(
@@ -326,9 +355,94 @@ def _boot_steps(dt: np.ndarray, starts: tuple[int, ...]) -> list[float]:
     return medians
 
 
-@lru_cache(maxsize=4096)
+# (step, config, n) -> convergence index: a sweep asks again for the configurations it has
+# already scored (tune's refinement, several files of one experiment)
+_INDICES: dict[tuple[float, KalmanConfig, int], int] = {}
+_MAX_INDICES = 100_000
+# From this many configurations at once the start-ups are computed by one compiled loop: each
+# costs tens of milliseconds in Python (thousands of Riccati steps), loading numba ~1 s.
+COMPILE_FROM = 16
+
+
+def _convergence_indices(step: float, configs: Sequence[KalmanConfig], n: int) -> list[int]:
+    """kalman_convergence(step, c, n_samples=n).index of each configuration ``c``."""
+    missing = list(dict.fromkeys(c for c in configs if (step, c, n) not in _INDICES))
+    if missing:
+        if len(_INDICES) + len(missing) > _MAX_INDICES:
+            _INDICES.clear()
+        batch = None
+        if n > 1 and (len(missing) >= COMPILE_FROM or "numba" in sys.modules):
+            batch = _compiled_batch()
+        if batch is None:
+            found = [kalman_convergence(step, c, n_samples=n).index for c in missing]
+        else:
+            found = _batch_indices(batch, step, missing, n)
+        _INDICES.update(((step, c, n), index) for c, index in zip(missing, found))
+    return [_INDICES[(step, c, n)] for c in configs]
+
+
 def _convergence_index(step: float, config: KalmanConfig, n: int) -> int:
-    return kalman_convergence(step, config, n_samples=n).index
+    return _convergence_indices(step, (config,), n)[0]
+
+
+_convergence_index.cache_clear = _INDICES.clear  # type: ignore[attr-defined]
+
+
+def _batch_indices(batch, step: float, configs: list[KalmanConfig], n: int,
+                   tolerance: float = 0.01) -> list[int]:  # fmt: skip
+    """kalman_convergence's index for a constant step and n > 1 samples, of every
+    configuration in one compiled call (the steady gains and the gain walks), then the decay
+    of each steady closed loop as _decay_samples computes it."""
+    params = np.array([(c.q_angle, c.q_bias, c.r_measure) for c in configs], dtype=np.float64)
+    gains = np.empty((len(configs), 2))
+    settled = np.empty(len(configs), dtype=np.int64)
+    batch(float(step), params, int(n), float(tolerance), gains, settled)
+    out = []
+    for config, (k0, k1), gain_settled in zip(configs, gains.tolist(), settled.tolist()):
+        decay = _decay_samples(step, config, tolerance, gains=(k0, k1))
+        out.append(min(gain_settled + decay, n))
+    return out
+
+
+def _convergence_batch_py(step, params, n, tolerance, gains, settled):
+    """For each configuration (q_angle, q_bias, r_measure) a row of params: its steady gains
+    (K0, K1) into gains and kalman_convergence's gain_settled_index into settled — the same
+    calls, in the same order, as kalman_convergence makes for a constant step."""
+    for c in range(params.shape[0]):
+        qa, qb, r = params[c, 0], params[c, 1], params[c, 2]
+        k0, k1 = _steady_kernel(step, qa * step, qb * step, r)
+        gains[c, 0] = k0
+        gains[c, 1] = k1
+        limit = tolerance * k0
+        last, fixed_gain = _walk_kernel(step, qa, qb, r, n, limit, k0)
+        if fixed_gain == fixed_gain and abs(fixed_gain - k0) > limit:
+            last = n - 1  # the gain never comes within the tolerance
+        settled[c] = last + 1 if last > 0 else 1
+
+
+# the compiled functions _convergence_batch_py calls: globals (not closure variables), which
+# numba's cache resolves; set to numba's versions before it is first compiled
+_steady_kernel = None
+_walk_kernel = None
+_compiled_convergence_batch = None
+
+
+def _compiled_batch():
+    """_convergence_batch_py compiled (None without numba)."""
+    global _compiled_convergence_batch, _steady_kernel, _walk_kernel
+    if _compiled_convergence_batch is None:
+        try:
+            from tiltlog.numba_start import import_numba
+
+            numba = import_numba()
+        except ImportError:
+            return None
+        _steady_kernel = _steady_gain_fn()
+        _walk_kernel = _gain_walk()
+        _compiled_convergence_batch = numba.njit(cache=True, error_model="numpy")(
+            _convergence_batch_py
+        )
+    return _compiled_convergence_batch
 
 
 def _steady_gain(step, qa, qb, r):
@@ -371,18 +485,25 @@ def _steady_gain_fn():
         return _steady_gain
     if _compiled_steady_gain is None:
         try:
-            import numba
+            from tiltlog.numba_start import import_numba
+
+            numba = import_numba()
         except ImportError:
             return _steady_gain
         _compiled_steady_gain = numba.njit(cache=True)(_steady_gain)
     return _compiled_steady_gain
 
 
-def _decay_samples(step: float, config: KalmanConfig, tolerance: float) -> int:
-    """Samples for the slowest mode of the steady closed loop (I − K H) F to reach tolerance."""
-    k0, k1 = _steady_gain_fn()(
-        float(step), config.q_angle * step, config.q_bias * step, float(config.r_measure)
-    )
+def _decay_samples(
+    step: float, config: KalmanConfig, tolerance: float, *, gains: tuple[float, float] | None = None
+) -> int:
+    """Samples for the slowest mode of the steady closed loop (I − K H) F to reach tolerance;
+    ``gains``: the steady (K0, K1) when already known."""
+    if gains is None:
+        gains = _steady_gain_fn()(
+            float(step), config.q_angle * step, config.q_bias * step, float(config.r_measure)
+        )
+    k0, k1 = gains
     transition = np.array([[1.0, -step], [0.0, 1.0]])
     closed_loop = (np.eye(2) - np.outer([k0, k1], [1.0, 0.0])) @ transition
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop))))

@@ -58,6 +58,14 @@ class _FrameBatch:
     time_ns: np.ndarray
     truth_count: int
     truth_b64: tuple[str, str]  # frames, device times: decoded only by load_truth
+    payload: bool = True  # False: frames and truth dropped, time_ns only the first and last
+
+    def without_payload(self) -> _FrameBatch:
+        """This batch as the losses and the time offset read it (counts, first and last
+        device time), without its frames: what a recording keeps once they are loaded."""
+        ends = self.time_ns[[0, -1]] if len(self.time_ns) else self.time_ns
+        return _FrameBatch(self.log_time, self.boot, self.first_sample, self.count, b"",
+                           np.array(ends), self.truth_count, ("", ""), payload=False)  # fmt: skip
 
     def truth(self) -> tuple[bytes, np.ndarray] | None:
         """(TRUTH frames, their device times), or None when they do not decode to their count."""
@@ -128,19 +136,30 @@ class Recording:
         self.require_device()
         return device_spans(self.device_records, samples.boot, samples.device_time_ns)
 
-    def _frame_batches(self) -> list[_FrameBatch]:
-        if self._batches is None:
-            self._batches = []
-            for log_time, msg in self._topic_messages(layout.FRAMES.topic):
+    def _frame_batches(self, *, payload: bool = True) -> list[_FrameBatch]:
+        """The /imu/frames batches, read once; with their frames when ``payload`` (read again
+        after release_payload() dropped them)."""
+        if self._batches is None or (payload and self._batches and not self._batches[0].payload):
+            batches, bad = [], 0
+            for log_time, msg in self._topic_messages(layout.FRAMES.topic, count_bad=False):
                 batch = _frame_batch(log_time, msg)
                 if batch is None:
-                    self._bad_json[layout.FRAMES.topic] = (
-                        self._bad_json.get(layout.FRAMES.topic, 0) + 1
-                    )
+                    bad += 1
                 else:
-                    self._batches.append(batch)
-            self._frame_losses = _losses(self._batches, self._stored_total())
+                    batches.append(batch)
+            if bad:  # (set, not added: a second read finds the same)
+                self._bad_json[layout.FRAMES.topic] = bad
+            if self._batches is None:
+                self._frame_losses = _losses(batches, self._stored_total())
+            self._batches = batches
         return self._batches
+
+    def release_payload(self) -> None:
+        """Drops the frames read for load_samples and load_truth (a third of the columns' size
+        again, held for nothing once a caller has its columns); what was lost and the time
+        offset stay known, and a later load reads the file again."""
+        if self._batches is not None:
+            self._batches = [b.without_payload() for b in self._batches]
 
     def _stored_total(self) -> int | None:
         """How many samples the recorder stored, from the link summary written at close."""
@@ -151,7 +170,7 @@ class Recording:
 
     def log_time_offset_ns(self) -> int:
         """log_time − device time of the samples (docs/recording.md, Timing)."""
-        for batch in self._frame_batches():
+        for batch in self._frame_batches(payload=False):
             if len(batch.time_ns):
                 return int(batch.log_time) - int(batch.time_ns[0])
         return self.start_ns
@@ -209,7 +228,10 @@ class Recording:
         raw = b"".join(frames for frames, _ in decoded)
         times = np.concatenate([t for _, t in decoded])
         ok = _valid_truth(raw, len(times))
-        return TruthColumns.from_records(columns.records(raw, columns.TRUTH_DTYPE)[ok], times[ok])
+        records = columns.records(raw, columns.TRUTH_DTYPE)
+        if not ok.all():  # (a copy of every record otherwise, for nothing)
+            records, times = records[ok], times[ok]
+        return TruthColumns.from_records(records, times)
 
     def load_markers(self) -> list[Marker]:
         markers = []
@@ -224,9 +246,10 @@ class Recording:
                 )
         return markers
 
-    def _topic_messages(self, topic: str):
+    def _topic_messages(self, topic: str, *, count_bad: bool = True):
         """(log_time, JSON object) of one topic in log-time order, from the chunks that pass
-        their checks; a message that is not a JSON object is counted and skipped."""
+        their checks; a message that is not a JSON object is counted (when ``count_bad``) and
+        skipped."""
         ids = self.scan.channel_ids([topic])
         if not ids:
             return []
@@ -238,15 +261,17 @@ class Recording:
                 value = None
             if isinstance(value, dict):
                 out.append((message.log_time, value))
-            else:
+            elif count_bad:
                 self._bad_json[topic] = self._bad_json.get(topic, 0) + 1
+            else:
+                out.append((message.log_time, None))
         out.sort(key=lambda item: item[0])
         return out
 
     # ---- what was lost ----
     def sample_losses(self) -> list[SampleLoss]:
         """Samples lost to damage among those read so far (load_samples reads them all)."""
-        self._frame_batches()
+        self._frame_batches(payload=False)
         return list(self._frame_losses)
 
     def problems(self, *, hint_recover: bool = True) -> list[str]:
@@ -343,7 +368,7 @@ class Recording:
 
     def _cut_sentence(self, hint_recover: bool) -> str:
         ends = ""
-        batches = [b for b in self._frame_batches() if len(b.time_ns)]
+        batches = [b for b in self._frame_batches(payload=False) if len(b.time_ns)]
         if batches:
             ends = f" it holds the samples up to {batches[-1].time_ns[-1] / 1e9:.2f} s, and"
         hint = (
@@ -416,8 +441,10 @@ def _device_record(meta: dict[str, str]) -> DeviceRecord:
 
 
 # ---- frame batches ----
-def _frame_batch(log_time: int, msg: dict) -> _FrameBatch | None:
+def _frame_batch(log_time: int, msg: dict | None) -> _FrameBatch | None:
     """A FrameBatch message decoded and checked for shape; None when it is not one."""
+    if msg is None:  # not a JSON object
+        return None
     try:
         count = msg["sample_count"]
         truth_count = msg["truth_count"]

@@ -136,6 +136,10 @@ class TruthColumns:
     def aligned_to(self, device_time_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angle, rate) of each sample (matched by device time), NaN where its TRUTH frame
         was lost."""
+        times = np.asarray(device_time_ns)
+        if np.array_equal(self.device_time_ns, times) and bool(np.all(times[1:] > times[:-1])):
+            # one TRUTH frame for each sample, in order: what the matching below comes to
+            return self.angle_deg.copy(), self.rate_dps.copy()
         angle = np.full(len(device_time_ns), np.nan)
         rate = np.full(len(device_time_ns), np.nan)
         if not len(self.device_time_ns):

@@ -57,6 +57,8 @@ def per_span(convert, raw: np.ndarray, spans: Sequence[DeviceSpan]) -> np.ndarra
     the device record of its own boot (tiltlog.wire.device_info.device_spans)."""
     if not spans:
         raise ValueError("per_span needs the recording's device spans (at least one).")
+    if len(spans) == 1 and spans[0].lo == 0 and spans[0].hi == len(raw):
+        return convert(raw, spans[0].device)  # (one boot: no copy into a concatenation)
     return np.concatenate([convert(raw[s.lo : s.hi], s.device) for s in spans])
 
 
