@@ -8,9 +8,11 @@ benchmarks/harness.py (interleaved, the same repeats, minimum and median, ratio 
 2. A port that hands over 64 bytes at a time, as a USB full-speed CDC port does: a whole
    ``record_session`` on a pty that a fake board in another process feeds at 1 kHz, in real
    time, in 64-byte writes. The recorder's CPU seconds per sample (this process only: the fake
-   board is another), with its batched reads (subject, tiltlog.record.BATCH_WAIT_S) beside
-   reading whatever is waiting at once (baseline: BATCH_WAIT_S = 0, how it read before).
-   Target for both: <= 10 us per sample.
+   board is another), in two comparisons: (a) its batched reads (tiltlog.record.BATCH_WAIT_S)
+   beside reading whatever is waiting at once (BATCH_WAIT_S = 0, how it read first); (b) the
+   batches of samples written together, up to tiltlog.record.WRITE_EVERY_S (subject), beside
+   each read's batch written as it came (WRITE_EVERY_S = 0, the recorder before). Target:
+   <= 10 us per sample.
 3. Resident memory (VmRSS) over a long run of part 1 (``--memory-seconds`` of data, made one
    second at a time and never all in memory), sampled every tenth of it: the growth after the
    first tenth (chunk buffers, zstd and numpy caches are warm by then) says whether it stays
@@ -49,6 +51,7 @@ from tiltlog.wire.decoder import StreamDecoder  # noqa: E402
 RATE = 1000
 READ = 16384  # bytes per feed, like a serial read of a backlog
 PACKET = 64  # bytes per write of the fake board: one USB full-speed bulk packet
+BATCH_S = record_module.BATCH_WAIT_S  # the recorder's own wait, before any run changes it
 
 
 def rss_mb() -> float:
@@ -202,17 +205,22 @@ def fake_board(master: int, stop) -> None:
             del pending[:sent]
 
 
-def record_on_pty(seconds: float, path: Path, batch_s: float) -> tuple[float, int]:
+def record_on_pty(
+    seconds: float, path: Path, batch_s: float, write_s: float | None = None
+) -> tuple[float, int]:
     """(CPU seconds of this process, samples) for a recording of `seconds` from a fake board
-    on a fresh pty, with the recorder's BATCH_WAIT_S set to batch_s."""
+    on a fresh pty, with the recorder's BATCH_WAIT_S set to batch_s and its WRITE_EVERY_S to
+    write_s (None: as it is)."""
     master, slave = os.openpty()
     tty.setraw(slave)
     context = multiprocessing.get_context("fork")
     stop = context.Event()
     board = context.Process(target=fake_board, args=(master, stop), daemon=True)
     board.start()
-    saved = record_module.BATCH_WAIT_S
+    saved = record_module.BATCH_WAIT_S, record_module.WRITE_EVERY_S
     record_module.BATCH_WAIT_S = batch_s
+    if write_s is not None:
+        record_module.WRITE_EVERY_S = write_s
     try:
         cpu = time.process_time()
         result = record_module.record_session(
@@ -222,7 +230,7 @@ def record_on_pty(seconds: float, path: Path, batch_s: float) -> tuple[float, in
         )
         cpu = time.process_time() - cpu
     finally:
-        record_module.BATCH_WAIT_S = saved
+        record_module.BATCH_WAIT_S, record_module.WRITE_EVERY_S = saved
         stop.set()
         board.join(5)
         os.close(master)
@@ -263,32 +271,59 @@ def main() -> None:
             f"\n2. record_session on a pty fed {PACKET} bytes at a time, {args.pty_seconds:g} s "
             f"at {RATE} Hz, CPU seconds of the recorder (wall time is the data's own)"
         )
-        cpu: dict[str, list[float]] = {"before": [], "batched": []}
+        cpu: dict[str, list[float]] = {}
         counts: list[int] = []
 
-        def run(name: str, batch_s: float):
+        def run(name: str, batch_s: float, write_s: float | None = None):
             def call() -> None:
-                seconds, n = record_on_pty(args.pty_seconds, tmp / f"{name}.mcap", batch_s)
-                cpu[name].append(seconds)
+                seconds, n = record_on_pty(args.pty_seconds, tmp / f"{name}.mcap", batch_s, write_s)
+                cpu.setdefault(name, []).append(seconds)
                 counts.append(n)
 
             return call
 
         repeats = max(3, args.repeats // 2)
-        compare(
-            "reads as they come (before)",
-            run("before", 0.0),
-            f"reads batched ({record_module.BATCH_WAIT_S * 1e3:g} ms)",
-            run("batched", record_module.BATCH_WAIT_S),
-            repeats=repeats,
-            warmup=False,
+
+        def pty_comparison(label: str, baseline: tuple, subject: tuple) -> None:
+            """baseline and subject: (name, key, BATCH_WAIT_S, WRITE_EVERY_S or None)."""
+            (base_name, base_key, *base_settings), (subj_name, subj_key, *subj_settings) = (
+                baseline,
+                subject,
+            )
+            compare(
+                base_name,
+                run(base_key, *base_settings),
+                subj_name,
+                run(subj_key, *subj_settings),
+                repeats=repeats,
+                warmup=False,
+            )
+            print(f"  ({label})")
+            print_comparison(
+                Comparison(
+                    Timing(f"{base_name}, CPU", tuple(cpu[base_key])),
+                    Timing(f"{subj_name}, CPU", tuple(cpu[subj_key])),
+                ),
+                unit_count=min(counts),
+                unit="sample",
+                scale=1e6,
+                scale_name="us",
+            )
+
+        batched = f"reads batched ({BATCH_S * 1e3:g} ms), each written at once"
+        pty_comparison(
+            "a", ("reads as they come", "come", 0.0, 0.0), (batched, "read", BATCH_S, 0.0)
         )
-        per_run = min(counts)
-        cpu_result = Comparison(
-            Timing("reads as they come (before), CPU", tuple(cpu["before"])),
-            Timing("reads batched, CPU", tuple(cpu["batched"])),
+        pty_comparison(
+            "b",
+            (batched, "read2", BATCH_S, 0.0),
+            (
+                f"reads batched, written every {record_module.WRITE_EVERY_S * 1e3:g} ms",
+                "held",
+                BATCH_S,
+                None,
+            ),
         )
-        print_comparison(cpu_result, unit_count=per_run, unit="sample", scale=1e6, scale_name="us")
 
         print(f"\n3. resident memory over {args.memory_seconds} s of 1 kHz data")
         rss = [(0, rss_mb())]

@@ -17,6 +17,8 @@ every frame (no sensor model, no emulated chip, no TRUTH frames, no buffering). 
 
 from __future__ import annotations
 
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -83,8 +85,19 @@ def device(rate: int, seconds: float) -> None:
         dev.read(max(dev.in_waiting, 1), timeout=0)
 
 
+CPU_SECONDS: list[float] = []  # of each simulate run: the process and its board's, together
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def simulate(rate: int, seconds: float, output: Path) -> None:
-    """The whole `tiltlog simulate` process."""
+    """The whole `tiltlog simulate` process (its CPU seconds, with its board process's, are
+    appended to CPU_SECONDS: on a machine shared with other work, wall time counts the waits
+    for a core too)."""
+    before = _children_cpu()
     subprocess.run(
         [sys.executable, "-m", "tiltlog", "simulate", "long", "-o", str(output), "--force"]
         + ["--rate", str(rate), "--duration", f"{seconds:g}"],
@@ -92,6 +105,7 @@ def simulate(rate: int, seconds: float, output: Path) -> None:
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
     )
+    CPU_SECONDS.append(_children_cpu() - before)
 
 
 def show(result, seconds: float, rate: int) -> None:
@@ -134,6 +148,13 @@ def main() -> None:
             ),
             seconds,
             rate,
+        )
+        cpu = CPU_SECONDS[1:]  # (not the warm-up)
+        per_sample = [c / (seconds * rate) * 1e6 for c in cpu]
+        print(
+            f"    tiltlog simulate CPU, host and board processes together: min {min(cpu):.2f} s,"
+            f" median {statistics.median(cpu):.2f} s ({min(per_sample):.1f} / "
+            f"{statistics.median(per_sample):.1f} us per sample)"
         )
 
 

@@ -274,3 +274,106 @@ def test_device_escapes_are_shown_escaped_live_and_kept_verbatim_in_the_log(tmp_
     said = {(m["name"], m["message"]) for m in logs}
     assert ("repl", repl) in said  # verbatim: ESC, the C1 CSI, backspace and tab included
     assert ("board", board_log) in said
+
+
+# ---- batches written together ----
+
+
+class ChunkPort:
+    """A port that hands over the given chunks, one a read (in_waiting: the next one's size)."""
+
+    name = "chunks"
+
+    def __init__(self, chunks: list[bytes]) -> None:
+        self.chunks = list(chunks)
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.chunks[0]) if self.chunks else 0
+
+    def read(self, size: int) -> bytes:
+        return self.chunks.pop(0) if self.chunks else b""
+
+    def write(self, data) -> int:
+        return len(data)
+
+
+def _chunked_stream(seconds: int) -> tuple[list[bytes], int]:
+    """A 1 kHz board with truth in reads of 50 ms (50 SAMPLE + TRUTH pairs), a STATUS each
+    second, and every seventh read cut after a SAMPLE: its TRUTH is a read of its own."""
+    enc = bp.Encoder()
+    chunks = [bytes(enc.hello(dict(HELLO, sample_rate_hz=1000)))]
+    read = bytearray()
+    for k in range(seconds * 1000):
+        t = 1000 + k * 1000
+        seq = enc.seq
+        read += enc.sample(t, raw_for(30.0, k=k), 30.0)
+        truth = enc.truth(seq, t, 30.0 + 1e-3 * k, 0.5)
+        if k % 350 == 349:
+            chunks += [bytes(read), bytes(truth)]
+            read = bytearray()
+            continue
+        read += truth
+        if k % 1000 == 999:
+            read += enc.status(dict(t_us=t, uptime_ms=k, samples=k + 1, overruns=0,
+                                    i2c_errors=0, dropped=0, loop_max_us=150))  # fmt: skip
+        if k % 50 == 49:
+            chunks.append(bytes(read))
+            read = bytearray()
+    return chunks + [bytes(read)], seconds * 1000
+
+
+def _record_chunks(path, chunks: list[bytes], write_s: float, monkeypatch) -> int:
+    """Records the chunks, one a read, through the recorder's link; returns how many batches
+    the writer got."""
+    from tiltlog import record as record_module
+    from tiltlog.recording.session import Session
+    from tiltlog.recording.writer import RecordingWriter
+
+    monkeypatch.setattr(record_module, "WRITE_EVERY_S", write_s)
+    writer = RecordingWriter(path, Session(experiment="long"))
+    handled = []
+    handle = writer.handle
+    writer.handle = lambda batch, host_ns: (handled.append(batch), handle(batch, host_ns))
+    port = ChunkPort(chunks)
+    link = record_module._Link(port, writer)
+    while port.chunks:
+        link.pump(batch_s=1e-6)
+    link.finish(stream_ended=True)
+    writer.close(link.decoder.stats)
+    return len(handled)
+
+
+def _messages(path):
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        msgs = [(c.topic, m.log_time, m.sequence, m.data) for _, c, m in reader.iter_messages()]
+    first = min(lt for topic, lt, _, _ in msgs if topic == layout.IMU.topic)
+    # (where FrameBatches, chunks, /link and /board/scene fall follows the writer's batches;
+    # the frames themselves are compared apart; /log holds host times)
+    skip = {layout.LINK.topic, layout.LOG.topic, layout.BOARD_SCENE.topic, layout.FRAMES.topic}
+    return [
+        (t, lt - first, s, d[d.index(b',"parent') :] if t == layout.TRANSFORM.topic else d)
+        for t, lt, s, d in msgs
+        if t not in skip
+    ]  # (a /tf's timestamp is its log time on the host clock: the rest of it is compared)
+
+
+def test_reads_written_together_make_the_messages_each_read_made(tmp_path, monkeypatch):
+    """A 1 kHz stream read 50 samples at a time, some reads a lone TRUTH frame: held and
+    written up to WRITE_EVERY_S of it at once, the file has the very messages (bytes, log
+    times, order per topic) that writing each read's batch at once gives, every SAMPLE and
+    TRUTH among them, in a fifth as many writer batches or fewer."""
+    chunks, n = _chunked_stream(5)
+    at_once, held = tmp_path / "at_once.mcap", tmp_path / "held.mcap"
+    each = _record_chunks(at_once, chunks, 0.0, monkeypatch)
+    together = _record_chunks(held, chunks, 0.25, monkeypatch)
+    assert each > 4 * together
+    messages = _messages(held)
+    assert messages == _messages(at_once)
+    topics = [topic for topic, *_ in messages]
+    assert topics.count(layout.IMU.topic) == topics.count(layout.TRUTH.topic) == n
+    assert np.array_equal(recorded_frames(held), recorded_frames(at_once))
+    assert len(recorded_frames(held)) == n
+    truth = open_recording(held).load_truth()
+    assert len(truth.angle_deg) == n  # in the lossless store too

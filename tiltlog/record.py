@@ -33,9 +33,9 @@ from tiltlog.recording.session import Session, default_output_path, utc_now_iso
 from tiltlog.recording.terminal_text import for_terminal
 from tiltlog.recording.writer import RecordingWriter
 from tiltlog.wire.commands import CommandEncoder
-from tiltlog.wire.decoder import StreamDecoder
+from tiltlog.wire.decoder import StreamDecoder, merge_batches
 from tiltlog.wire.device_info import DeviceInfo
-from tiltlog.wire.records import Ack, Error, Hello, Reset, TextLine
+from tiltlog.wire.records import Ack, Batch, Error, Hello, Reset, TextLine
 
 DEVICE_TEXT_CHARS = 200  # the most of what the device printed that an error message quotes
 HELLO_TIMEOUT_S = 5.0  # the board calibrates its gyro (~1 s) before it answers at power-up
@@ -57,6 +57,17 @@ BATCH_WAIT_S = 0.05
 # simulated board at full speed behind a pty, whose 4 KB would otherwise be all a wait ever
 # got): the next read does not wait.
 BATCH_BYTES = 2048
+# The reads of a real-time stream are decoded at once (a reply, a reset, a text line is seen as
+# it comes), but handed to the writer together, up to this much device time (or this long
+# after the first of them arrived): the writer's cost per batch (converting, formatting and
+# indexing a batch takes some fifty numpy and list calls whatever its size) was, at a 1 kHz
+# board's 50 samples a read, as much again as its cost per sample (benchmarks/record.py). A
+# batch with anything but samples in it (a STATUS, a HELLO, a reset, text) is written with
+# those before it at once, and so is everything before the loop writes anything itself (a
+# marker, a log line, /link for a stall, a flush): the file's messages are those the reads
+# would have given one by one. Only their publish_time (the host time the bytes had been
+# received) is that of the latest read of the batch, at most this much later.
+WRITE_EVERY_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -235,6 +246,12 @@ class _Link:
         self.filter: dict[str, float] | None = None  # what SET_FILTER set, kept for resets
         self._last_read = 0.0  # time.monotonic() after the latest read
         self._last_size = 0  # the bytes it brought
+        self._held: list[Batch] = []  # decoded, not yet written (WRITE_EVERY_S says why)
+        self._held_since = 0  # time.monotonic_ns() of the first of them
+        self._held_host_ns = 0  # time.time_ns() of the latest of them
+        # device time of their first and latest sample (None: none held)
+        self._held_first_ns: int | None = None
+        self._held_last_ns: int | None = None
 
     def send(self, encoded: tuple[int, bytes]) -> int:
         seq, frame = encoded
@@ -278,13 +295,59 @@ class _Link:
                 self.hellos += 1
             elif isinstance(record, TextLine) and len(self.text_seen) < 20:
                 self.text_seen.append(record.text)
-        self.writer.handle(batch, now)
+        self._write(batch, now, hold=bool(batch_s))
         return len(data)
+
+    def _write(self, batch: Batch, host_ns: int, *, hold: bool) -> None:
+        """Hands the batch to the writer, with those held before it; or, when hold allows it,
+        holds it for the next (WRITE_EVERY_S): a batch of samples and TRUTH frames alone, once
+        the file has its first sample, while the held ones span less than WRITE_EVERY_S."""
+        held = self._held
+        samples = batch.samples
+        empty = not len(samples) and not len(batch.truths)  # (nothing in it to write)
+        if hold and not batch.events and self.writer.samples_written and (held or not empty):
+            mono = time.monotonic_ns()
+            if not empty:
+                if not held:
+                    self._held_since = mono
+                held.append(batch)
+                self._held_host_ns = host_ns
+            if len(samples):  # (a batch may hold only the TRUTH of a sample read before)
+                last = int(samples.device_time_ns[-1])
+                if self._held_first_ns is None:
+                    self._held_first_ns = int(samples.device_time_ns[0])
+                self._held_last_ns = last
+            every = WRITE_EVERY_S * 1e9  # (0: every batch at once, as each read came)
+            span = 0 if self._held_first_ns is None else self._held_last_ns - self._held_first_ns
+            if span >= every or mono - self._held_since >= every:
+                self.write_held()
+            return
+        self.write_held()
+        self.writer.handle(batch, host_ns)
+
+    @property
+    def seen_s(self) -> float:
+        """The writer's seen_s (device seconds of the latest sample received), counting the
+        held batches: the recording ends at its duration whether they are written yet or not."""
+        if self._held_last_ns is not None:
+            held_s = float(self.writer.device_seconds(self._held_last_ns))
+            return max(self.writer.seen_s, held_s)
+        return self.writer.seen_s
+
+    def write_held(self) -> None:
+        """Hands the held batches to the writer: before it is asked to write anything else."""
+        self._held_first_ns = self._held_last_ns = None
+        if self._held:
+            held, self._held = self._held, []
+            self.writer.handle(
+                held[0] if len(held) == 1 else merge_batches(held), self._held_host_ns
+            )
 
     def finish(self, *, stream_ended: bool) -> None:
         """The end of the recording. Only when the stream itself ended (the port failed) are
         held-back bytes a truncated frame; after a stop they were merely cut by our last read,
         and counting them as discarded would report link damage on a perfect link."""
+        self.write_held()
         if stream_ended:
             self.writer.handle(self.decoder.finish(), time.time_ns())
 
@@ -455,6 +518,7 @@ def _record(port, path, session, options, display, keys, view=None) -> RecordRes
             _loop(link, writer, options, stop, state, started, display, keys)
         except Disconnected as err:
             stop.request("the board disconnecting")
+            link.write_held()  # what was received before the port failed comes first
             writer.log(bp.LOG_WARNING, f"port lost: {err}", "tiltlog", time.time_ns())
             failure = err
         except TiltlogError as err:
@@ -573,14 +637,16 @@ def _loop(link: _Link, writer, options, stop: _Stop, state, started, display, ke
             )
             _start_streaming(link, options)
         now = time.monotonic()
-        if options.duration_s is not None and writer.seen_s >= options.duration_s:
+        if options.duration_s is not None and link.seen_s >= options.duration_s:
             stop.request("the duration")
         if keys is not None:
             for label, angle in keys.markers():
+                link.write_held()  # the marker sits at the latest sample received
                 writer.marker(label, angle, time.time_ns())
                 state.markers += 1
             state.typed = keys.typed
         if now >= next_flush:
+            link.write_held()  # every second received is durable
             device_s = writer.seen_s - last_rate_s
             new_samples = writer.samples_written - last_samples
             state.rate_hz = new_samples / device_s if device_s > 0 else 0.0

@@ -19,8 +19,10 @@ from __future__ import annotations
 import os
 import struct
 import zlib
-from itertools import accumulate
+from itertools import accumulate, repeat
 from typing import BinaryIO
+
+import numpy as np
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -84,9 +86,12 @@ class _OpenChunk:
     """Message records of one chunk being built, with their per-channel index."""
 
     def __init__(self) -> None:
+        # Each record as its header and its body, apart: joined once, when the chunk is
+        # written, rather than header + body per message (a copy of every body).
         self.pieces: list[bytes] = []
         self.length = 0
-        self.index: dict[int, list[tuple[int, int]]] = {}
+        # channel id -> (log times, offsets in the chunk's records), its Message Index
+        self.index: dict[int, tuple[list[int], list[int]]] = {}
         self.start: int | None = None
         self.end = 0
         self.messages = 0
@@ -110,6 +115,7 @@ class McapWriter:
         profile: str = "",
         library: str = "tiltlog",
         compression: str = "zstd",
+        level: int = 3,
         chunk_size: int = 4 * 1024 * 1024,
         durable: bool = False,
     ) -> None:
@@ -121,7 +127,7 @@ class McapWriter:
         if compression == "zstd":
             import zstandard
 
-            self._compressor = zstandard.ZstdCompressor(level=3)
+            self._compressor = zstandard.ZstdCompressor(level=level)
         self._chunk_size = chunk_size
         self._durable = durable
         self._offset = 0
@@ -189,22 +195,27 @@ class McapWriter:
         if n == 0:
             return
         if sequences is None:
-            sequences = [0] * n
+            sequences = repeat(0)
         pack = _MESSAGE_HEAD.pack
-        pieces = [
-            pack(OP_MESSAGE, _MESSAGE_FIXED + len(d), channel_id, s, lt, pt) + d
-            for d, s, lt, pt in zip(datas, sequences, log_times, publish_times)
+        head = _MESSAGE_HEAD_SIZE - _MESSAGE_FIXED  # the opcode and the length field
+        sizes = [_MESSAGE_HEAD_SIZE + len(d) for d in datas]  # each whole record
+        heads = [
+            pack(OP_MESSAGE, size - head, channel_id, s, lt, pt)
+            for size, s, lt, pt in zip(sizes, sequences, log_times, publish_times)
         ]
         group = self._group_of[channel_id]
         chunk = self._open.get(group)
         if chunk is None:
             chunk = self._open[group] = _OpenChunk()
-        base = chunk.length
-        sizes = [len(p) for p in pieces]
-        offsets = list(accumulate(sizes[:-1], initial=base))
-        chunk.index.setdefault(channel_id, []).extend(zip(log_times, offsets))
+        offsets = list(accumulate(sizes, initial=chunk.length))  # where each record starts
+        times, places = chunk.index.setdefault(channel_id, ([], []))
+        times.extend(log_times)
+        places.extend(offsets[:-1])
+        pieces = [b""] * (2 * n)
+        pieces[0::2] = heads
+        pieces[1::2] = datas
         chunk.pieces.extend(pieces)
-        chunk.length = base + sum(sizes)
+        chunk.length = offsets[-1]
         lo, hi = min(log_times), max(log_times)
         if chunk.start is None or lo < chunk.start:
             chunk.start = lo
@@ -253,9 +264,11 @@ class McapWriter:
         self._write(chunk_record)
         index_offsets = {}
         index_start = self._offset
-        for channel_id, entries in sorted(chunk.index.items()):
-            flat = [x for entry in entries for x in entry]
-            payload = struct.pack(f"<{len(flat)}Q", *flat)
+        for channel_id, (times, places) in sorted(chunk.index.items()):
+            entries = np.empty((len(times), 2), dtype="<u8")  # (log time, offset) pairs
+            entries[:, 0] = times
+            entries[:, 1] = places
+            payload = entries.tobytes()
             index_offsets[channel_id] = self._offset
             self._write(
                 _record(OP_MESSAGE_INDEX, struct.pack("<HI", channel_id, len(payload)) + payload)

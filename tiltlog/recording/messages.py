@@ -4,6 +4,10 @@ Pure functions: numpy columns in, lists of UTF-8 JSON bytes out. Per-sample topi
 formatted with one %-template per row over `.tolist()` columns — about 1–2 µs a message,
 several times cheaper than building a dict and calling json.dumps.
 
+The recorder's /imu and /tilt go through SampleText, which gives the same bytes with every value
+that depends on one raw count (converted accel, gyro, temperature, the tilt rate) formatted
+once per count rather than once per sample.
+
 Floats are written with %.9g (float32-exact for the board's angle; the raw counts, which are
 the lossless record, are integers). Non-finite values become null, as JSON has no NaN.
 """
@@ -13,6 +17,8 @@ from __future__ import annotations
 import base64
 import json
 import math
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -27,6 +33,9 @@ _TILT = (
     '"angle_board_kalman_deg":%.9g,"gyro_rate_dps":%.9g}'
 )
 _TRUTH = '{"device_time_s":%.6f,"angle_deg":%.9g,"rate_dps":%.9g}'
+# The same templates with the values a CountText makes as text fields (%s).
+_IMU_TEXT = _IMU.replace("%.7g", "%s").replace("%.5g", "%s")
+_TILT_TEXT = _TILT.replace('"gyro_rate_dps":%.9g', '"gyro_rate_dps":%s')
 
 
 def _finite(*columns: np.ndarray) -> bool:
@@ -60,6 +69,75 @@ def imu_messages(time_s, seq, boot, t_us, raw, accel_g, gyro_dps, temperature_c)
     cols += [gyro_dps[:, k].tolist() for k in range(3)]
     cols.append(temperature_c.tolist())
     return _rows(_IMU, cols)  # every value is finite: it comes from int16 counts
+
+
+class CountText(dict):
+    """The text of a value that depends on one raw count alone (an int16 of the sample), keyed
+    by that count and made the first time it comes: a board's counts take a few hundred
+    values at rest and never more than 65536, so each is formatted once, not once a sample.
+    values(counts) gives the numbers of an int16 array of counts (vectorised: the counts new
+    to a batch are converted together), template (the message's own, "%.7g") their text."""
+
+    def __init__(self, values: Callable[[np.ndarray], np.ndarray], template: str) -> None:
+        super().__init__()
+        self._values = values
+        self._template = template
+
+    def texts(self, counts: list[int]) -> list[str]:
+        out = list(map(self.get, counts))
+        if None in out:
+            new = sorted({c for c, text in zip(counts, out) if text is None})
+            numbers = self._values(np.array(new, dtype=np.int16)).tolist()
+            template = self._template
+            self.update((c, template % x) for c, x in zip(new, numbers))
+            out = list(map(self.__getitem__, counts))
+        return out
+
+
+class SampleText:
+    """The /imu and /tilt bodies of one device's samples, byte for byte those imu_messages and
+    tilt_messages make, with every value that depends on one raw count (the converted accel,
+    gyro and temperature, the tilt rate) formatted once per count (CountText). (Not the
+    accelerometer angle, of two counts: in the simulated experiments most of its values come
+    once, so keeping them cost more than it saved.)
+
+    Each values function maps an int16 array of counts to the values imu_messages or
+    tilt_messages is given for samples with those counts: accel(axis, counts) for axis 0..2 (x,
+    y, z), gyro(axis, counts), temperature(counts), rate(counts), the rate's raw column
+    rate_column (4..6)."""
+
+    def __init__(self, accel, gyro, temperature, rate, rate_column: int) -> None:
+        # (raw column, its text) in the order of the template's %s fields
+        self._imu = [(k, CountText(partial(accel, k), "%.7g")) for k in range(3)]
+        self._imu += [(4 + k, CountText(partial(gyro, k), "%.7g")) for k in range(3)]
+        self._imu.append((3, CountText(temperature, "%.5g")))
+        self._rate = CountText(rate, "%.9g")
+        self._rate_column = rate_column
+
+    def bodies(
+        self, time_s, seq, boot, t_us, raw, angle_acc, angle_gyro, angle_board, rate
+    ) -> tuple[list[bytes], list[bytes]]:
+        """(imu, tilt) bodies; the arguments are imu_messages' and tilt_messages' (accel_g,
+        gyro_dps and temperature_c aside: they are made from raw)."""
+        t = time_s.tolist()
+        counts = [raw[:, k].tolist() for k in range(7)]
+        cols = [t, seq.tolist(), boot.tolist(), t_us.tolist(), *counts]
+        cols += [text.texts(counts[k]) for k, text in self._imu]
+        imu = _rows(_IMU_TEXT, cols)
+        numbers = [angle_acc, angle_gyro, angle_board, rate]
+        if not _finite(*numbers):  # (nulls: the general path)
+            return imu, tilt_messages(time_s, *numbers)
+        tilt = _rows(
+            _TILT_TEXT,
+            [
+                t,
+                np.asarray(angle_acc, dtype=np.float64).tolist(),
+                np.asarray(angle_gyro, dtype=np.float64).tolist(),
+                np.asarray(angle_board, dtype=np.float64).tolist(),
+                self._rate.texts(counts[self._rate_column]),
+            ],
+        )
+        return imu, tilt
 
 
 def tilt_messages(time_s, angle_acc, angle_gyro, angle_board, rate) -> list[bytes]:

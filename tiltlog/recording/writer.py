@@ -3,7 +3,9 @@
 Timing (docs/recording.md): the device clock is the timing truth. Each message's log_time is
 the sample's unwrapped device time mapped onto host UTC by one offset, fixed when the first
 sample arrives (host receive time of that sample minus its device time), so USB batching
-jitter never shows in plots; publish_time is the host time the bytes were received.
+jitter never shows in plots; publish_time is the host time the bytes were received (by the
+latest read of the batch: the recorder writes a real-time stream's reads together, up to
+tiltlog.record.WRITE_EVERY_S of them).
 
 Durability: flush() closes the current zstd chunk and fsyncs; the recorder calls it every
 layout.FLUSH_INTERVAL_S, so a crash loses at most about a second. close() (also on Ctrl-C,
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from bisect import bisect_left
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +93,10 @@ def link_summary(
     return summary
 
 
+# zstd level 1, not 3: on a recording's chunks (a second of /imu, /tilt, /truth JSON) it is
+# both faster, by about a third, and 8-11 % smaller (measured on the simulated experiments);
+# compression was the largest cost per sample after formatting the JSON.
+ZSTD_LEVEL = 1
 _FLUSH_INTERVAL_NS = round(layout.FLUSH_INTERVAL_S * 1e9)
 _LINK_INTERVAL_NS = 1_000_000_000  # /link: one at each whole second of device time
 
@@ -108,6 +115,7 @@ class RecordingWriter:
             self._file,
             profile=layout.PROFILE,
             library=f"{layout.LIBRARY_PREFIX} {__version__}",
+            level=ZSTD_LEVEL,
             durable=True,
         )
         self._channels = {}
@@ -144,6 +152,7 @@ class RecordingWriter:
         self._boot = 0  # the board's current boot (the decoder's Reset events)
         self._device_boot: int | None = None  # the boot of the latest tiltlog.device record
         self._device_metadata: dict[str, str] = {}  # that record
+        self._text: messages.SampleText | None = None  # /imu and /tilt bodies, that device's
         self._closed = False
         # Chunks also close by device time (at most FLUSH_INTERVAL_S of samples each), not only
         # when the recorder's wall clock says so: a simulation at full speed runs a hundred
@@ -261,6 +270,7 @@ class RecordingWriter:
             self._device_boot = self._boot
             self._device_metadata = self._device_record(device)
             self._mcap.add_metadata(layout.META_DEVICE, self._device_metadata)
+            self._text = _sample_text(device)
 
     def _device_record(self, device: DeviceInfo) -> dict[str, str]:
         after = -1 if self._last_time_ns is None else self._last_time_ns - self._first_time_ns
@@ -308,19 +318,11 @@ class RecordingWriter:
         acc_angle = units.acc_angle_deg(raw, device)
         rate = units.tilt_rate_dps(raw, device)
         seq = block.seq[lo:hi]
-        imu = messages.imu_messages(
-            t_s,
-            seq,
-            boots,
-            block.t_us[lo:hi],
-            raw,
-            units.accel_g(raw, device),
-            units.gyro_dps(raw, device),
-            units.temperature_c(raw),
+        gyro_angle = self._gyro_angle.extend(time_ns, boots, acc_angle, rate)
+        imu, tilt = self._text.bodies(
+            t_s, seq, boots, block.t_us[lo:hi], raw, acc_angle, gyro_angle, board_angle, rate
         )
         self._add(layout.IMU.topic, log_times, imu, publish, seq.tolist())
-        gyro_angle = self._gyro_angle.extend(time_ns, boots, acc_angle, rate)
-        tilt = messages.tilt_messages(t_s, acc_angle, gyro_angle, board_angle, rate)
         self._add(layout.TILT.topic, log_times, tilt, publish)
         self._transforms(time_ns, board_angle, log_times, host_ns)
         self.last_acc_angle = float(acc_angle[-1])
@@ -342,18 +344,22 @@ class RecordingWriter:
 
     def _transforms(self, time_ns, board_angle, log_times, host_ns) -> None:
         step = 1_000_000_000 // layout.TRANSFORM_RATE_HZ
-        last = int(time_ns[-1])
-        if last < self._next_tf_ns:
+        if int(time_ns[-1]) < self._next_tf_ns:
             return
-        idx = np.searchsorted(time_ns, self._next_tf_ns)
-        while idx < len(time_ns):
-            lt = log_times[idx]
-            body = messages.transform_message(
-                lt, float(board_angle[idx]), layout.WORLD_FRAME, layout.BOARD_FRAME
-            )
-            self._add(layout.TRANSFORM.topic, [lt], [body], [host_ns])
-            self._next_tf_ns = int(time_ns[idx]) + step
-            idx = np.searchsorted(time_ns, self._next_tf_ns)
+        times = time_ns.tolist()
+        picked = []  # the sample of each /tf: the first at or after the previous one + step
+        idx = bisect_left(times, self._next_tf_ns)
+        while idx < len(times):
+            picked.append(idx)
+            self._next_tf_ns = times[idx] + step
+            idx = bisect_left(times, self._next_tf_ns)  # (np.searchsorted's own search)
+        angles = board_angle[picked].tolist()
+        lts = [log_times[i] for i in picked]
+        bodies = [
+            messages.transform_message(lt, angle, layout.WORLD_FRAME, layout.BOARD_FRAME)
+            for lt, angle in zip(lts, angles)
+        ]
+        self._add(layout.TRANSFORM.topic, lts, bodies, [host_ns] * len(lts))
 
     def _board_scene(self, device_ns: int) -> None:
         """/board/scene at the first sample and at every flush (by wall or device time), so
@@ -576,6 +582,23 @@ class RecordingWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _sample_text(device: DeviceInfo) -> messages.SampleText:
+    """The /imu and /tilt bodies of this device's samples. The counts are converted by the very
+    functions of tiltlog.wire.units that convert a batch (elementwise arithmetic: each value
+    is the one a batch's would be), on a block whose every column holds them."""
+
+    def block(counts: np.ndarray) -> np.ndarray:
+        return np.repeat(counts[:, None], 7, axis=1)
+
+    return messages.SampleText(
+        accel=lambda axis, counts: units.accel_g(block(counts), device)[:, axis],
+        gyro=lambda axis, counts: units.gyro_dps(block(counts), device)[:, axis],
+        temperature=lambda counts: units.temperature_c(block(counts)),
+        rate=lambda counts: units.tilt_rate_dps(block(counts), device),
+        rate_column=units.GX + device.gyro_axis,
+    )
 
 
 def _looks_like_error(text: str) -> bool:
