@@ -19,6 +19,8 @@ from tiltlog.outputs.tune import (
     NEVER_SETTLES,
     STARTING_UP,
     TuneOptions,
+    _front_rows,
+    _RowBuffer,
     format_tune,
     too_slow,
     tune,
@@ -253,3 +255,18 @@ def test_tune_ends_with_the_record_command_that_puts_its_answer_on_the_board(sim
     board = KalmanConfig(q_angle=inputs.device.q_angle, q_bias=inputs.device.q_bias,
                          r_measure=inputs.device.r_measure)  # fmt: skip
     assert np.array_equal(filtered(inputs, board).astype(np.float32), inputs.board_angle)
+
+
+# ---- the block's memory -------------------------------------------------------------------------
+
+
+def test_rows_picked_in_place_are_numpys_copy_of_them():
+    values = np.random.default_rng(1).normal(size=(9, 50))
+    for picked in ([], [0, 1, 2], [3], [1, 4, 5, 8], list(range(9))):
+        rows = values.copy()
+        assert np.array_equal(_front_rows(rows, picked), values[picked])
+    buffer = _RowBuffer()
+    big = buffer.take(4, 50)
+    small = buffer.take(2, 30)  # the same memory lent again
+    assert small.flags.c_contiguous and small.shape == (2, 30)
+    assert np.shares_memory(big, small)

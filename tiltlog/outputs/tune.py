@@ -62,6 +62,7 @@ OBJECTIVES = ("truth", "reference", "noise")
 # on): judged on less than the rest, it would win by ignoring the accelerometer.
 MAX_SETTLING_SHARE = 0.5
 DEFAULT_GRID = {"q": "1e-5:1e-1:9log", "q_bias": "1e-5:1e-1:5log", "r": "1e-3:1:7log"}
+GRID_BLOCK = 64  # configurations scored side by side (equal ratios merged within a block)
 REFINE_SEEDS = 3  # distinct best candidates of the grid that Nelder-Mead starts from
 REFINE_EVALUATIONS = 60  # per seed
 REFINE_MARGIN_DECADES = 1.0  # how far beyond the grid's ratios the refinement may go
@@ -174,6 +175,31 @@ class _Scores:
     unjudged: list = field(default_factory=list)  # per config: why its noise/settling is unknown
 
 
+class _RowBuffer:
+    """The memory of a block of rows (configuration, sample), lent to one block after another:
+    a block of 64 configurations over 10 minutes at 1 kHz is 300 MB, and a fresh one each time
+    costs its page faults (about what the filter takes to fill it)."""
+
+    def __init__(self) -> None:
+        self._flat = np.empty(0)
+
+    def take(self, k: int, n: int) -> np.ndarray:
+        """(k, n) float64 rows, C-contiguous; what the previous block held is overwritten."""
+        if self._flat.size < k * n:
+            self._flat = np.empty(0)  # let the old block go before the larger one is made
+            self._flat = np.empty(k * n)
+        return self._flat[: k * n].reshape(k, n)
+
+
+def _front_rows(rows: np.ndarray, picked: list[int]) -> np.ndarray:
+    """rows[picked] (ascending indices) as the first len(picked) rows of ``rows`` itself, moved
+    there in place: the same values as the copy numpy would make, without a second block."""
+    for j, i in enumerate(picked):
+        if i != j:  # i > j: row i is moved down before anything overwrites it
+            rows[j] = rows[i]
+    return rows[: len(picked)]
+
+
 class _Trial:
     """A recording prepared for scoring: its inputs, its holds, the steps between them."""
 
@@ -195,12 +221,16 @@ class _Trial:
         truth: bool,
         reference: bool,
         scored: Callable[[float], None] | None = None,
+        rows: _RowBuffer | None = None,
     ) -> _Scores:
         """Every configuration's figures on this recording: filtered as one block of rows, the
-        noise, truth and hold figures of all rows at once (tiltlog.metrics' row functions)."""
+        noise, truth and hold figures of all rows at once (tiltlog.metrics' row functions).
+        ``rows`` lends the block its memory (a fresh block costs its page faults each time)."""
         inputs = self.inputs
         n_cfg, n = len(configs), len(inputs.t)
-        angles, _bias, _final = filter_rows(inputs, configs, unwrap=self.unwrap)
+        block = (rows or _RowBuffer()).take(n_cfg, n)
+        angles, _bias, _final = filter_rows(inputs, configs, unwrap=self.unwrap,
+                                            buffers=(block, None))  # fmt: skip
         out = _Scores(
             noise=np.full(n_cfg, np.inf),
             response=np.full(n_cfg, np.inf),
@@ -222,21 +252,23 @@ class _Trial:
             out.unjudged[i] = STARTING_UP
         if scored is not None:
             scored(0.5)
+        # from here on only the judged rows: row j of `kept` is configuration judged[j]
+        kept = _front_rows(angles, judged)
         if judged and self.kind == "static":
-            stats = noise_stats_rows(angles[judged], [windows[i] for i in judged])
+            stats = noise_stats_rows(kept, [windows[i] for i in judged])
             for i, noise in zip(judged, stats):
                 out.noise[i] = noise.std_iqr
                 out.response[i] = inputs.t[windows[i].first]
         elif judged:
-            settling = self._step_settling(angles[judged])
-            for i, (settled_from, reason) in zip(judged, settling):
+            settling = self._step_settling(kept)
+            for j, (i, (settled_from, reason)) in enumerate(zip(judged, settling)):
                 if reason is None:
                     out.response[i] = max(
                         settled_from[k + 1] - self.holds[k].end_s for k in self.steps
                     )
                     if hold_noise:
                         out.noise[i], reason = self._hold_noise(
-                            angles[i], windows[i].first, settled_from
+                            kept[j], windows[i].first, settled_from
                         )
                 out.unjudged[i] = reason
         if scored is not None:
@@ -378,7 +410,7 @@ class _Scorer:
         self.noise_from = static or steps
         self.settling_from = steps or static
         self.response_kind = "step settling" if steps else "convergence"
-        self.evaluations = 0
+        self.rows = _RowBuffer()  # every block's rows, one recording and block after another
 
     def sources(self) -> tuple[str, ...]:
         if self.options.objective != "noise":
@@ -402,17 +434,20 @@ class _Scorer:
         *,
         refined: bool,
         done: Callable[[float], None] | None = None,
+        alone: tuple[KalmanConfig, ...] = (),
     ) -> list[Candidate]:
         """Every configuration's candidate. Configurations with the same ratios to R_measure
-        filter identically (see the module docstring): each such group runs once. done(share)
-        hears how much of the work is done (0 to 1) as each configuration of each recording
-        is scored."""
+        filter identically (see the module docstring): each such group runs once. ``alone``
+        are scored too, in the same block, each on its own row whatever its ratios (as if
+        evaluated by itself): their candidates follow those of ``configs``. done(share) hears
+        how much of the work is done (0 to 1) as each configuration of each recording is
+        scored."""
         unique = tuple({_ratio_key(c): c for c in configs}.values())
-        scored = self._evaluate(unique, refined=refined, done=done)
-        by_key = {_ratio_key(c.config): c for c in scored}
+        scored = self._evaluate(unique + tuple(alone), refined=refined, done=done)
+        by_key = {_ratio_key(c.config): c for c in scored[: len(unique)]}
         return [
             dataclasses.replace(by_key[_ratio_key(config)], config=config) for config in configs
-        ]
+        ] + scored[len(unique) :]
 
     def _evaluate(
         self,
@@ -421,6 +456,8 @@ class _Scorer:
         refined: bool,
         done: Callable[[float], None] | None = None,
     ) -> list[Candidate]:
+        """The candidates of these configurations, each on a row of its own (in the scorer's
+        one block of memory)."""
         objective = self.options.objective
         scores = {}
         for k, trial in enumerate(self.trials):
@@ -434,8 +471,8 @@ class _Scorer:
                 truth=objective == "truth",
                 reference=objective == "reference",
                 scored=told,
+                rows=self.rows,
             )
-        self.evaluations += len(configs)
         candidates = []
         for i, config in enumerate(configs):
             noise = float(np.mean([scores[id(t)].noise[i] for t in self.noise_from]))
@@ -511,19 +548,27 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
             step(position - shown)
             shown = position
 
-        for lo in range(0, len(grid), 64):
-            chunk = grid[lo : lo + 64]
+        # The library's default is scored in the grid's last block unless the grid has it: the
+        # figure marks where it stands, and a block of its own would cost a pass of its own.
+        spare = () if any(c.is_default for c in grid) else (KalmanConfig(),)
+        fallback = None
+        for lo in range(0, len(grid), GRID_BLOCK):
+            chunk = grid[lo : lo + GRID_BLOCK]
             size = len(chunk)
-            pool += scorer.evaluate(
-                chunk, refined=False, done=lambda share, lo=lo, size=size: to(lo + share * size)
+            last = lo + GRID_BLOCK >= len(grid)
+            scored = scorer.evaluate(
+                chunk,
+                refined=False,
+                done=lambda share, lo=lo, size=size: to(lo + share * size),
+                alone=spare if last else (),
             )
+            pool += scored[:size]
+            fallback = scored[size] if last and spare else fallback
             to(lo + size)
     if options.refine:
         pool += _refine(scorer, pool, grid, show_progress=show_progress)
     pool.sort(key=lambda c: (c.score, scorer.merit(c)))
-    default = next((c for c in pool if c.config.is_default), None)
-    if default is None:
-        default = scorer.evaluate((KalmanConfig(),), refined=False)[0]
+    default = next((c for c in pool if c.config.is_default), fallback)
     return TuneResult(
         options.objective,
         tuple(pool),
