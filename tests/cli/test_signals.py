@@ -77,3 +77,30 @@ def test_sigterm_while_the_output_is_written_leaves_neither_half(long_recording,
     wait_for(lambda: _temporary_in(tmp_path), "the replayed MCAP to be written", timeout=300)
     proc.send_signal(signal.SIGTERM)
     _assert_stopped(proc, "SIGTERM", 143, output)
+
+
+def _frame_in(filename: str):
+    """A frame whose code comes from ``filename``, as a handler's frame argument would be."""
+    namespace: dict = {}
+    exec(compile("import sys\ndef here():\n    return sys._getframe()\n", filename, "exec"),
+         namespace)  # fmt: skip
+    return namespace["here"]()
+
+
+def test_a_signal_inside_llvmlite_is_handed_over_again_rather_than_dropped():
+    """ctypes drops an exception raised in one of llvmlite's callbacks (numba compiling): the
+    handler raises nothing there and the signal comes again a moment later, outside it."""
+    import time
+
+    from tiltlog.cli import signals
+
+    llvm = _frame_in("/site-packages/llvmlite/binding/executionengine.py")
+    previous = signal.signal(signal.SIGINT, signals.interrupt)
+    try:
+        signals.interrupt(signal.SIGINT, llvm)  # returns: nothing raised in the callback
+        with pytest.raises(KeyboardInterrupt):
+            time.sleep(5)  # handed over after RETRY_S, to this (the main) thread
+        with pytest.raises(KeyboardInterrupt):
+            signals.interrupt(signal.SIGINT, _frame_in(__file__))  # elsewhere: at once
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -18,6 +18,7 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
+from tiltlog.cli import signals
 from tiltlog.errors import ConfigError, Stopped, Terminated, TiltlogError
 from tiltlog.experiments import Experiment
 from tiltlog.files import check_distinct_outputs
@@ -592,17 +593,10 @@ def firmware_install(
     typer.echo(f"Copied {', '.join(copied)} to {port}; the board restarts into tiltlog.")
 
 
-def _terminate(_signum, _frame) -> None:
-    """SIGTERM raises Terminated, as Ctrl-C raises KeyboardInterrupt, so that the command's
-    cleanup runs (a temporary output removed) and it ends with a sentence. A second SIGTERM
-    ends the process at once."""
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    raise Terminated
-
-
 def main() -> None:
     # (tiltlog record puts its own handler in place while it records, and this one back after)
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    previous = signal.signal(signal.SIGTERM, signals.terminate)
+    previous_int = signal.signal(signal.SIGINT, signals.interrupt)
     try:
         app()
     except TiltlogError as err:
@@ -614,6 +608,7 @@ def main() -> None:
         sys.exit(stopped.exit_code)
     finally:
         signal.signal(signal.SIGTERM, previous)  # (for a caller in the same process: tests)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":
