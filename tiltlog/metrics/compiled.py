@@ -827,18 +827,8 @@ def error_stats_blocks(values, truth, error, out, first, last):
         row = values[i]
         largest = 0.0
         nan = False
-        if n < 8:  # below 8 values the lanes do not apply: as error_stats always was
-            for m in range(n):
-                e = mod_360((row[m] - truth[m]) + 180.0) - 180.0
-                error[m] = e
-                size = abs(e)
-                if size > largest:
-                    largest = size
-                if e != e:
-                    nan = True
-            out[i, 0] = math.sqrt(square_sum(error, 0, n) / n)
-            out[i, 1] = np.nan if nan else (largest if n else np.nan)
-            out[i, 2] = plain_sum(error, 0, n) / n
+        if n < 8:  # below 8 values the lanes do not apply: error_stats, as always
+            error_stats(values, truth, error, out, i, i + 1)
             continue
         squares, sums = walker(n), walker(n)
         while True:
