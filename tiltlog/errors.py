@@ -19,6 +19,16 @@ class Terminated(BaseException):
     that no ``except Exception`` takes it for an ordinary failure and carries on."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, as the command line's handler (tiltlog.cli.signals) raises it: a KeyboardInterrupt
+    that every ``except KeyboardInterrupt`` takes, in a class of its own because CPython (3.10
+    to 3.13) marks the process as ended by Ctrl-C when code run by a string ``exec`` ends in a
+    KeyboardInterrupt of exactly that class, even if a caller catches it; under ``python -m``
+    the process then kills itself with SIGINT at exit whatever exit code it asked for. numba
+    runs generated source through ``exec`` while it compiles, so a Ctrl-C there turned
+    "Stopped by Ctrl-C" and exit 130 into a death by SIGINT (-2)."""
+
+
 class Stopped(TiltlogError):
     """Ctrl-C or SIGTERM stopped a command before it was done: "Stopped by Ctrl-C; …" says
     what was and was not kept. Exit code 130 for Ctrl-C and 143 for SIGTERM (128 + the

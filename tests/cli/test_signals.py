@@ -104,3 +104,54 @@ def test_a_signal_inside_llvmlite_is_handed_over_again_rather_than_dropped():
             signals.interrupt(signal.SIGINT, _frame_in(__file__))  # elsewhere: at once
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_signal_in_numbas_code_called_by_llvmlite_is_handed_over_too():
+    """llvmlite's object-cache callback calls numba's Python code: a signal handled there has
+    numba's frame innermost, with llvmlite's beneath it, and ctypes would drop it all the same."""
+    import time
+
+    from tiltlog.cli import signals
+
+    namespace: dict = {"signals": signals, "signal": signal}
+    numba_code = (
+        "import sys\ndef in_numba():\n    signals.interrupt(signal.SIGINT, sys._getframe())\n"
+    )
+    exec(compile(numba_code, "/site-packages/numba/core/codegen.py", "exec"), namespace)
+    llvmlite_code = "def callback(notify):\n    notify()\n"
+    llvmlite_file = "/site-packages/llvmlite/binding/executionengine.py"
+    exec(compile(llvmlite_code, llvmlite_file, "exec"), namespace)
+    previous = signal.signal(signal.SIGINT, signals.interrupt)
+    try:
+        try:
+            namespace["callback"](namespace["in_numba"])
+        except KeyboardInterrupt:
+            pytest.fail("the handler raised inside llvmlite's callback, where ctypes drops it")
+        with pytest.raises(KeyboardInterrupt):
+            time.sleep(5)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+# A command whose work is a string exec, as numba's compiler runs generated source, stopped by
+# Ctrl-C there: CPython marks a process whose string exec ended in a KeyboardInterrupt as ended
+# by Ctrl-C, and `python -m` then killed itself with SIGINT at exit (-2) instead of exit 130.
+_SPIN = """
+import importlib
+
+cli = importlib.import_module("tiltlog.cli.app")  # (tiltlog.cli.app is also the Typer's name)
+
+@cli.app.command("spin")
+def spin() -> None:
+    exec("import os, signal\\nos.kill(os.getpid(), signal.SIGINT)\\nwhile True:\\n    pass\\n")
+
+cli.main()
+"""
+
+
+def test_ctrl_c_inside_a_string_exec_still_exits_130(tmp_path):
+    (tmp_path / "spin_command.py").write_text(_SPIN)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))  # (tiltlog itself: installed)
+    proc = subprocess.Popen([TILTLOG[0], "-m", "spin_command", "spin"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    _assert_stopped(proc, "Ctrl-C", 130, tmp_path / "none")
