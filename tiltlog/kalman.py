@@ -523,14 +523,21 @@ def _short_way_round(y, half, full, zero, per_turn):
     return r - half if (y >= half or y < -half) else y
 
 
-# What the compiled loops call: _fold_turn, _short_way_round, _sweep_row, _copy_row and
-# _copy_column, replaced by their numba versions (inlined) before a loop is first compiled. They are
-# globals, not closure variables, because numba caches a function that calls global
-# dispatchers, but not one that captures them.
+# What the compiled loops call: _fold_turn, _short_way_round, _sweep_row, _copy_row,
+# _copy_column and _settled, replaced by their numba versions (inlined) before a loop is first
+# compiled, and _steady_row, compiled as a function of its own (called, then inlined by LLVM):
+# inlined by numba, it took new references to its arrays (the gains', the state's, the
+# output's) on every row, and numba's reference-count pruning left those atomic increments and
+# decrements in the loop, 7 pairs a row, ~130 ns: most of a small block's time (a block of 8
+# configurations at constant dt ran at 165 ns a row, now 35 ns; 100 configurations 485 -> 209
+# ns, the same numbers bit for bit; benchmarks/replay_filter.py --layouts --constant-dt
+# --layout-configs 8 16 100 times such blocks against the plain loop). They are globals,
+# not closure variables, because numba caches a function that calls global dispatchers, but
+# not one that captures them.
 _inline_fold = None
 _inline_wrap = None
 _inline_row = None
-_inline_steady = None
+_called_steady = None
 _inline_settled = None
 _inline_copy = None
 _inline_column = None
@@ -760,11 +767,11 @@ def _make_kalman_loop(output: int, keep_bias: bool, keep_gain: bool, kind: str):
                 if settled and dt[i] != settled_dt:
                     settled = False  # another dt: the covariance moves again
                 if fast and settled and odd_row:
-                    fast = not _inline_steady(i, acc, rate, dt, gains, half, bound, out_flat,
+                    fast = not _called_steady(i, acc, rate, dt, gains, half, bound, out_flat,
                                               bias_flat, gain_flat, base, shift, even, odd,
                                               output, keep_bias, keep_gain)  # fmt: skip
                 elif fast and settled:
-                    fast = not _inline_steady(i, acc, rate, dt, gains, half, bound, out_flat,
+                    fast = not _called_steady(i, acc, rate, dt, gains, half, bound, out_flat,
                                               bias_flat, gain_flat, base, shift, odd, even,
                                               output, keep_bias, keep_gain)  # fmt: skip
                 elif fast and odd_row:
@@ -1147,13 +1154,14 @@ def _select_loop(backend: Backend, *, output: int, keep_bias: bool, keep_gain: b
         numba = import_numba()
 
         global _inline_fold, _inline_wrap, _inline_row, _inline_copy, _inline_column
-        global _inline_steady, _inline_settled
+        global _called_steady, _inline_settled
         if _inline_fold is None:
             inline = numba.njit(inline="always", cache=True, error_model="numpy")
             _inline_fold, _inline_wrap = inline(_fold_turn), inline(_short_way_round)
+            called = numba.njit(cache=True, error_model="numpy")
             _inline_row, _inline_copy = inline(_sweep_row), inline(_copy_row)
             _inline_column = inline(_copy_column)
-            _inline_steady, _inline_settled = inline(_steady_row), inline(_settled)
+            _called_steady, _inline_settled = called(_steady_row), inline(_settled)
         factory = _make_single_loop(*key[:3]) if kind == "single" else _make_kalman_loop(*key)
         _compiled_loops[key] = numba.njit(cache=True, error_model="numpy", nogil=True)(factory)
     return partial(_numba_sweep, _compiled_loops[key], threads, config_major), "numba"
