@@ -1,8 +1,9 @@
 """`tiltlog tune`: search the Kalman configuration space for the best trade-off.
 
 A grid of candidates runs in one vectorised pass per recording (tiltlog.kalman's sweep); the best
-of them are then refined with scipy.optimize (Nelder-Mead), so an optimum between grid points is
-found too. Objectives:
+of them are then refined by Nelder-Mead (scipy's steps, the searches in lockstep:
+tiltlog.outputs.nelder_mead),
+so an optimum between grid points is found too. Objectives:
 
     truth      least RMSE against the simulator's ground truth, averaged over the recordings
     reference  least mean |error| of the holds against their reference angles
@@ -53,6 +54,7 @@ from tiltlog.metrics.holds import Hold, detect_holds, hold_accuracy, hold_accura
 from tiltlog.metrics.noise import noise_stats_rows, settled_window
 from tiltlog.metrics.steps import SETTLING_BAND_DEG, step_responses_rows
 from tiltlog.metrics.truth import against_truth_rows
+from tiltlog.outputs.nelder_mead import minimize_together, nelder_mead
 from tiltlog.outputs.progress import progress
 from tiltlog.recording.reader import open_recording
 from tiltlog.replay import ReplayInputs, filter_rows, prepare, unwraps
@@ -609,10 +611,12 @@ def _config_at(x: np.ndarray, r: float) -> KalmanConfig:
 def _refine(
     scorer: _Scorer, pool: list[Candidate], grid, *, show_progress: bool
 ) -> list[Candidate]:
-    """Nelder-Mead (scipy.optimize) from the best few distinct grid candidates, over the
-    log10 ratios Q_angle/R and Q_bias/R (the filter depends on nothing else)."""
-    from scipy.optimize import minimize
-
+    """Nelder-Mead from the best few distinct grid candidates, over the log10 ratios
+    Q_angle/R and Q_bias/R (the filter depends on nothing else). The searches run in lockstep
+    (tiltlog.outputs.nelder_mead): each round scores the point every search waits on in one
+    block, each on its own row, for little more than one filter run costs; each search takes
+    the same steps as it would alone. The refined candidates are listed as searching one seed
+    after another would find them."""
     ranked = sorted((c for c in pool if scorer.merit(c) < 1e9), key=scorer.merit)
     seeds = _distinct(tuple(ranked), REFINE_SEEDS, apart_decades=0.25)
     if not seeds:
@@ -625,34 +629,41 @@ def _refine(
         )
     )
     found: dict[KalmanConfig, Candidate] = {c.config: c for c in pool}
-    new: list[Candidate] = []
-    with progress("refining", total=len(seeds) * REFINE_EVALUATIONS, enabled=show_progress) as step:
-        for seed in seeds:
-            r = seed.config.r_measure
-
-            def merit(x: np.ndarray, r: float = r, step: Callable = step) -> float:
-                config = _config_at(x, r)
-                if config not in found:
-                    candidate = scorer.evaluate((config,), refined=True)[0]
-                    found[config] = candidate
-                    new.append(candidate)
-                    step()
-                return scorer.merit(found[config])
-
-            x0 = np.array(_ratios(seed.config))
-            simplex = np.array([x0, x0 + [0.5, 0.0], x0 + [0.0, 0.5]])
-            minimize(
-                merit,
-                x0,
-                method="Nelder-Mead",
-                bounds=bounds,
-                options={
-                    "initial_simplex": np.clip(simplex, *np.array(bounds).T),
-                    "maxfev": REFINE_EVALUATIONS,
-                    "xatol": 10.0**-SIGNIFICANT,
-                    "fatol": 1e-6,
-                },
+    fresh: set[KalmanConfig] = set()
+    asked: list[list[KalmanConfig]] = [[] for _ in seeds]  # each search's points, in order
+    searches = []
+    for seed in seeds:
+        x0 = np.array(_ratios(seed.config))
+        simplex = np.array([x0, x0 + [0.5, 0.0], x0 + [0.0, 0.5]])
+        searches.append(
+            nelder_mead(
+                np.clip(simplex, *np.array(bounds).T),
+                bounds,
+                maxfev=REFINE_EVALUATIONS,
+                xatol=10.0**-SIGNIFICANT,
+                fatol=1e-6,
             )
+        )
+    with progress("refining", total=len(seeds) * REFINE_EVALUATIONS, enabled=show_progress) as step:
+
+        def evaluate(points: list[tuple[int, np.ndarray]]) -> list[float]:
+            configs = [_config_at(x, seeds[k].config.r_measure) for k, x in points]
+            for (k, _x), config in zip(points, configs):
+                asked[k].append(config)
+            missing = tuple(dict.fromkeys(c for c in configs if c not in found))
+            if missing:
+                for candidate in scorer.evaluate((), refined=True, alone=missing):
+                    found[candidate.config] = candidate
+                fresh.update(missing)
+                step(len(missing))
+            return [scorer.merit(found[c]) for c in configs]
+
+        minimize_together(searches, evaluate)
+    new: list[Candidate] = []
+    for config in (c for sequence in asked for c in sequence):
+        if config in fresh:
+            fresh.discard(config)
+            new.append(found[config])
     return new
 
 
