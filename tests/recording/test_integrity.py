@@ -287,8 +287,11 @@ def test_a_simulated_file_closes_its_chunks_by_device_time(clean):
             times = np.concatenate(times)
             spans.append((times[-1] - times[0]) / 1e9 if len(times) else 0.0)
     duration = clean.samples.device_time_ns[-1] / 1e9
-    assert len(spans) >= duration - 1
-    assert max(spans) <= layout.FLUSH_INTERVAL_S + 0.7
+    most = layout.FLUSH_INTERVAL_S + 0.7  # a second, and the read that crossed it
+    assert max(spans) <= most
+    # so there are as many chunks as that needs at least (not "about one a second": a chunk
+    # is 1.0-1.5 device seconds here, by how much each read brought, which the load decides)
+    assert len(spans) >= duration / most
 
 
 @pytest.mark.parametrize("command", ["info", "replay", "export", "tune"])
