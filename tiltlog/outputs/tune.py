@@ -2,8 +2,7 @@
 
 A grid of candidates runs in one vectorised pass per recording (tiltlog.kalman's sweep); the best
 of them are then refined by Nelder-Mead (scipy's steps, the searches in lockstep:
-tiltlog.outputs.nelder_mead),
-so an optimum between grid points is found too. Objectives:
+tiltlog.outputs.nelder_mead), so an optimum between grid points is found too. Objectives:
 
     truth      least RMSE against the simulator's ground truth, averaged over the recordings
     reference  least mean |error| of the holds against their reference angles
