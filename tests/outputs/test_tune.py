@@ -213,6 +213,29 @@ def test_configurations_with_equal_ratios_filter_identically(sim):
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
 
 
+def test_equal_ratio_twins_tie_exactly_whatever_the_blocks(sim, monkeypatch):
+    """Twins (equal ratios to R) are scored once, as the first of them in grid order: they tie
+    to the bit, the report prints that first one, and no figure depends on how the grid is cut
+    into blocks. Each figure is the one that configuration gets when scored alone."""
+    import tiltlog.outputs.tune as tune_module
+
+    files = [sim("static")]
+    options = TuneOptions(q="1e-4,1e-3", q_bias="1e-3,1e-2", r="1e-2,1e-1", refine=False)
+    first = KalmanConfig(q_angle=1e-4, q_bias=1e-3, r_measure=1e-2)
+    twin = KalmanConfig(q_angle=1e-3, q_bias=1e-2, r_measure=1e-1)
+    runs = []
+    for block in (1, 3, 64):
+        monkeypatch.setattr(tune_module, "GRID_BLOCK", block)
+        result = tune(files, options)
+        runs.append({c.config: (c.score, c.noise_deg, c.response_s) for c in result.candidates})
+    assert runs[0] == runs[1] == runs[2]
+    assert len(runs[0]) == 8 and runs[0][first] == runs[0][twin]
+    alone = tune(files, single(first)).candidates[0]
+    assert runs[0][first] == (alone.score, alone.noise_deg, alone.response_s)
+    listed = format_tune(result)
+    assert "q=0.0001,qb=0.001,r=0.01 " in listed and "q=0.001,qb=0.01,r=0.1 " not in listed
+
+
 def test_tune_against_truth_does_at_least_as_well_as_the_default(sim):
     files = [sim("static20"), sim("static20b")]
     result = tune(files, TuneOptions(objective="truth"))

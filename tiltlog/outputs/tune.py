@@ -63,7 +63,7 @@ OBJECTIVES = ("truth", "reference", "noise")
 # on): judged on less than the rest, it would win by ignoring the accelerometer.
 MAX_SETTLING_SHARE = 0.5
 DEFAULT_GRID = {"q": "1e-5:1e-1:9log", "q_bias": "1e-5:1e-1:5log", "r": "1e-3:1:7log"}
-GRID_BLOCK = 64  # configurations scored side by side (equal ratios merged within a block)
+GRID_BLOCK = 64  # distinct configurations scored side by side
 REFINE_SEEDS = 3  # distinct best candidates of the grid that Nelder-Mead starts from
 REFINE_EVALUATIONS = 60  # per seed
 REFINE_MARGIN_DECADES = 1.0  # how far beyond the grid's ratios the refinement may go
@@ -435,30 +435,10 @@ class _Scorer:
         *,
         refined: bool,
         done: Callable[[float], None] | None = None,
-        alone: tuple[KalmanConfig, ...] = (),
-    ) -> list[Candidate]:
-        """Every configuration's candidate. Configurations with the same ratios to R_measure
-        filter identically (see the module docstring): each such group runs once. ``alone``
-        are scored too, in the same block, each on its own row whatever its ratios (as if
-        evaluated by itself): their candidates follow those of ``configs``. done(share) hears
-        how much of the work is done (0 to 1) as each configuration of each recording is
-        scored."""
-        unique = tuple({_ratio_key(c): c for c in configs}.values())
-        scored = self._evaluate(unique + tuple(alone), refined=refined, done=done)
-        by_key = {_ratio_key(c.config): c for c in scored[: len(unique)]}
-        return [
-            dataclasses.replace(by_key[_ratio_key(config)], config=config) for config in configs
-        ] + scored[len(unique) :]
-
-    def _evaluate(
-        self,
-        configs: tuple[KalmanConfig, ...],
-        *,
-        refined: bool,
-        done: Callable[[float], None] | None = None,
     ) -> list[Candidate]:
         """The candidates of these configurations, each on a row of its own (in the scorer's
-        one block of memory)."""
+        one block of memory), whatever their ratios. done(share) hears how much of the work is
+        done (0 to 1) as each configuration of each recording is scored."""
         objective = self.options.objective
         scores = {}
         for k, trial in enumerate(self.trials):
@@ -540,8 +520,15 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
             trials.append(_Trial(prepare(open_recording(path))))
             step()
     scorer = _Scorer(trials, options)
-    with progress("grid", total=len(grid), enabled=show_progress) as step:
-        pool = []
+    # Configurations with equal ratios filter identically (the module docstring): the first of
+    # each in grid order is scored and stands for the others, which get its figures. So twins
+    # tie exactly, and which of them the report prints does not depend on the blocks.
+    firsts: dict[tuple[float, float], KalmanConfig] = {}
+    for config in grid:
+        firsts.setdefault(_ratio_key(config), config)
+    distinct = tuple(firsts.values())
+    with progress("grid", total=len(distinct), enabled=show_progress) as step:
+        by_ratios: dict[tuple[float, float], Candidate] = {}
         shown = 0.0  # of the grid: the bar moves with each configuration of a chunk
 
         def to(position: float) -> None:
@@ -553,19 +540,19 @@ def tune(files: list[Path], options: TuneOptions, *, show_progress: bool = False
         # figure marks where it stands, and a block of its own would cost a pass of its own.
         spare = () if any(c.is_default for c in grid) else (KalmanConfig(),)
         fallback = None
-        for lo in range(0, len(grid), GRID_BLOCK):
-            chunk = grid[lo : lo + GRID_BLOCK]
+        for lo in range(0, len(distinct), GRID_BLOCK):
+            chunk = distinct[lo : lo + GRID_BLOCK]
             size = len(chunk)
-            last = lo + GRID_BLOCK >= len(grid)
+            last = lo + GRID_BLOCK >= len(distinct)
             scored = scorer.evaluate(
-                chunk,
+                chunk + (spare if last else ()),
                 refined=False,
                 done=lambda share, lo=lo, size=size: to(lo + share * size),
-                alone=spare if last else (),
             )
-            pool += scored[:size]
+            by_ratios.update((_ratio_key(c.config), c) for c in scored[:size])
             fallback = scored[size] if last and spare else fallback
             to(lo + size)
+    pool = [dataclasses.replace(by_ratios[_ratio_key(c)], config=c) for c in grid]
     if options.refine:
         pool += _refine(scorer, pool, grid, show_progress=show_progress)
     pool.sort(key=lambda c: (c.score, scorer.merit(c)))
@@ -651,7 +638,7 @@ def _refine(
                 asked[k].append(config)
             missing = tuple(dict.fromkeys(c for c in configs if c not in found))
             if missing:
-                for candidate in scorer.evaluate((), refined=True, alone=missing):
+                for candidate in scorer.evaluate(missing, refined=True):
                     found[candidate.config] = candidate
                 fresh.update(missing)
                 step(len(missing))
