@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import binascii
 import json
+import re
 import zlib
 from dataclasses import dataclass, field
 from functools import cache
@@ -25,7 +26,8 @@ import numpy as np
 
 from tiltlog.errors import RecordingError
 from tiltlog.firmware import binary_protocol as bp
-from tiltlog.recording import layout, mcap_scan
+from tiltlog.recording import base64_bulk, layout, mcap_scan
+from tiltlog.recording.base64_bulk import Decode
 from tiltlog.wire import columns
 from tiltlog.wire.columns import Samples, TruthColumns
 from tiltlog.wire.device_info import DeviceInfo, DeviceRecord, DeviceSpan, device_spans
@@ -59,6 +61,7 @@ class _FrameBatch:
     truth_count: int
     truth_b64: tuple[str, str]  # frames, device times: decoded only by load_truth
     payload: bool = True  # False: frames and truth dropped, time_ns only the first and last
+    truth_decoded: tuple[bytes, bytes] | None = None  # (read as written: already decoded)
 
     def without_payload(self) -> _FrameBatch:
         """This batch as the losses and the time offset read it (counts, first and last
@@ -67,10 +70,10 @@ class _FrameBatch:
         return _FrameBatch(self.log_time, self.boot, self.first_sample, self.count, b"",
                            np.array(ends), self.truth_count, ("", ""), payload=False)  # fmt: skip
 
-    def truth(self) -> tuple[bytes, np.ndarray] | None:
+    def truth(self, decode: Decode = binascii.a2b_base64) -> tuple[bytes, np.ndarray] | None:
         """(TRUTH frames, their device times), or None when they do not decode to their count."""
         try:
-            frames, times = (binascii.a2b_base64(text) for text in self.truth_b64)
+            frames, times = self.truth_decoded or tuple(decode(text) for text in self.truth_b64)
         except (binascii.Error, ValueError):
             return None
         if len(frames) != self.truth_count * columns.TRUTH_FRAME_SIZE or len(times) != (
@@ -141,8 +144,13 @@ class Recording:
         after release_payload() dropped them)."""
         if self._batches is None or (payload and self._batches and not self._batches[0].payload):
             batches, bad = [], 0
-            for log_time, msg in self._topic_messages(layout.FRAMES.topic, count_bad=False):
-                batch = _frame_batch(log_time, msg)
+            bodies = self._topic_bodies(layout.FRAMES.topic)
+            decode = base64_bulk.decoder_for(sum(len(data) for _log_time, data in bodies))
+            written = decode is base64_bulk.decode  # (the written form needs its strict check)
+            for log_time, data in bodies:
+                batch = _written_frame_batch(log_time, data) if written else _NOT_WRITTEN
+                if batch is _NOT_WRITTEN:
+                    batch = _frame_batch(log_time, _json_object(data), decode)
                 if batch is None:
                     bad += 1
                 else:
@@ -221,7 +229,9 @@ class Recording:
 
     def load_truth(self) -> TruthColumns | None:
         """The simulator's ground truth, or None for a recording of real hardware."""
-        decoded = [b.truth() for b in self._frame_batches() if b.truth_count]
+        batches = [b for b in self._frame_batches() if b.truth_count]
+        decode = base64_bulk.decoder_for(sum(len(b.truth_b64[0]) for b in batches))
+        decoded = [b.truth(decode) for b in batches]
         decoded = [d for d in decoded if d is not None]  # (a damaged one: its truth is lost)
         if not decoded:
             return None
@@ -250,21 +260,22 @@ class Recording:
         """(log_time, JSON object) of one topic in log-time order, from the chunks that pass
         their checks; a message that is not a JSON object is counted (when ``count_bad``) and
         skipped."""
+        out = []
+        for log_time, data in self._topic_bodies(topic):
+            value = _json_object(data)
+            if value is not None or not count_bad:
+                out.append((log_time, value))
+            else:
+                self._bad_json[topic] = self._bad_json.get(topic, 0) + 1
+        return out
+
+    def _topic_bodies(self, topic: str) -> list[tuple[int, bytes]]:
+        """(log_time, message body) of one topic in log-time order, from the chunks that pass
+        their checks."""
         ids = self.scan.channel_ids([topic])
         if not ids:
             return []
-        out = []
-        for message in self.scan.messages(ids):
-            try:
-                value = json.loads(message.data)
-            except ValueError:  # (UnicodeDecodeError too): possible only where a chunk has no CRC
-                value = None
-            if isinstance(value, dict):
-                out.append((message.log_time, value))
-            elif count_bad:
-                self._bad_json[topic] = self._bad_json.get(topic, 0) + 1
-            else:
-                out.append((message.log_time, None))
+        out = [(message.log_time, message.data) for message in self.scan.messages(ids)]
         out.sort(key=lambda item: item[0])
         return out
 
@@ -441,8 +452,65 @@ def _device_record(meta: dict[str, str]) -> DeviceRecord:
 
 
 # ---- frame batches ----
-def _frame_batch(log_time: int, msg: dict | None) -> _FrameBatch | None:
-    """A FrameBatch message decoded and checked for shape; None when it is not one."""
+def _json_object(data: bytes) -> dict | None:
+    """The JSON object of a message body; None when it is not one."""
+    try:
+        value = json.loads(data)
+    except ValueError:  # (UnicodeDecodeError too): possible only where a chunk has no CRC
+        return None
+    return value if isinstance(value, dict) else None
+
+
+# A FrameBatch body as frame_batch_message writes it: these literals around its eight values
+# (json.dumps of its dict, keys in order, no spaces), and what each value may be.
+_WRITTEN = (b'{"boot":', b',"first_sample":', b',"sample_count":', b',"sample_frames":"',
+            b'","sample_device_time_ns":"', b'","truth_count":', b',"truth_frames":"',
+            b'","truth_device_time_ns":"', b'"}')  # fmt: skip
+_JSON_INT = re.compile(rb"-?(?:0|[1-9][0-9]*)")
+_NOT_WRITTEN = object()  # (not in the written form: read as JSON)
+
+
+def _written_frame_batch(log_time: int, data: bytes):
+    """A FrameBatch body in the form the recorder writes, read without a JSON parser (which
+    takes a quarter of a millisecond a batch, the time of all the rest of it): the values
+    between the form's literals, each string strictly canonical base64, so that it is what
+    JSON would read there. The batch _frame_batch would make of its JSON, or None where that
+    makes none; _NOT_WRITTEN for a body in any other form (JSON then reads it)."""
+    values = _written_values(data)
+    if values is None:
+        return _NOT_WRITTEN
+    boot, first, count, *texts = values
+    truth_count = texts.pop(2)
+    ints = [boot, count, truth_count] + ([] if first == b"null" else [first])
+    if not all(_JSON_INT.fullmatch(v) for v in ints):
+        return _NOT_WRITTEN
+    decoded = [base64_bulk.canonical(text) for text in texts]
+    if any(d is None for d in decoded):
+        return _NOT_WRITTEN
+    frames, times, *truth = decoded
+    first_sample = None if first == b"null" else int(first)
+    return _shaped_batch(log_time, int(boot), first_sample, int(count), frames, times,
+                         int(truth_count), ("", ""), tuple(truth))  # fmt: skip
+
+
+def _written_values(data: bytes) -> list[bytes] | None:
+    """The raw text of the eight values between _WRITTEN's literals, or None."""
+    if not data.startswith(_WRITTEN[0]):
+        return None
+    values, pos = [], len(_WRITTEN[0])
+    for literal in _WRITTEN[1:]:
+        # an integer ends at the comma, a string at the quote, that begins the next literal
+        end = data.find(literal[:1], pos)
+        if end < 0 or not data.startswith(literal, end):
+            return None
+        values.append(data[pos:end])
+        pos = end + len(literal)
+    return values if pos == len(data) else None
+
+
+def _frame_batch(log_time: int, msg: dict | None, decode: Decode) -> _FrameBatch | None:
+    """A FrameBatch message decoded (base64 by `decode`, binascii's or the same in bulk) and
+    checked for shape; None when it is not one."""
     if msg is None:  # not a JSON object
         return None
     try:
@@ -454,8 +522,8 @@ def _frame_batch(log_time: int, msg: dict | None) -> _FrameBatch | None:
             return None
         if first is not None and (not isinstance(first, int) or first < 0):
             return None
-        frames = binascii.a2b_base64(msg["sample_frames"])
-        times = binascii.a2b_base64(msg["sample_device_time_ns"])
+        frames = decode(msg["sample_frames"])
+        times = decode(msg["sample_device_time_ns"])
         truth = (msg["truth_frames"], msg["truth_device_time_ns"])
         if not all(isinstance(text, str) for text in truth):
             return None
@@ -463,22 +531,22 @@ def _frame_batch(log_time: int, msg: dict | None) -> _FrameBatch | None:
         # (not validating the alphabet: a stray character changes the length or a frame's
         # CRC-32, both checked below and in _valid_frames, at a fifth of the cost)
         return None
+    return _shaped_batch(log_time, boot, first, count, frames, times, truth_count, truth)
+
+
+def _shaped_batch(log_time, boot, first, count, frames, times, truth_count, truth_b64,
+                  truth_decoded=None) -> _FrameBatch | None:  # fmt: skip
+    """The batch of these values, or None when their sizes do not fit their counts."""
+    if first is not None and first < 0:
+        return None
     if (
         min(count, truth_count) < 0
         or len(frames) != count * bp.SAMPLE_FRAME_SIZE
         or len(times) != count * 8
     ):
         return None
-    return _FrameBatch(
-        log_time,
-        boot,
-        first,
-        count,
-        frames,
-        np.frombuffer(times, "<i8"),
-        truth_count,
-        truth,
-    )
+    return _FrameBatch(log_time, boot, first, count, frames, np.frombuffer(times, "<i8"),
+                       truth_count, truth_b64, truth_decoded=truth_decoded)  # fmt: skip
 
 
 @cache
