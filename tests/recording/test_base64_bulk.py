@@ -71,3 +71,23 @@ def test_large_work_takes_the_compiled_loop_and_small_work_binascii(monkeypatch)
     assert decoder_for(base64_bulk.BULK_CHARS) is decode
     monkeypatch.setattr(base64_bulk, "_numba_loaded", lambda: False)  # as in a fresh process
     assert decoder_for(1000) is binascii.a2b_base64
+
+
+@pytest.mark.parametrize("strict_mode", [True, False], ids=["3.11 strict mode", "3.10"])
+def test_the_strict_decoders_refuse_any_character_outside_the_alphabet(strict_mode, monkeypatch):
+    """What lets the reader take a JSON string's raw bytes for its value: whatever a strict
+    decoder accepts is base64 alone (no escape, no quote) and decodes as binascii does."""
+    monkeypatch.setattr(base64_bulk, "_STRICT_MODE", strict_mode)
+    texts = [t.encode("utf-8") for t in NOT_CANONICAL] + [base64.b64encode(b"tilt" * n)
+                                                          for n in range(9)]  # fmt: skip
+    backslash, quote = b"\\", b'"'
+    texts += [b"QUJ" + backslash, b"QU" + quote + b"D", b"QU" + backslash + b"u0041"]
+    for strict in (base64_bulk.canonical, base64_bulk.strict_binascii):
+        for text in texts:
+            decoded = strict(text)
+            outside = text.translate(None, base64_bulk._ALPHABET + b"=")
+            if outside:
+                assert decoded is None, (strict, text)
+            elif decoded is not None:
+                assert decoded == binascii.a2b_base64(text)
+        assert strict(base64.b64encode(b"tilt")) == b"tilt"

@@ -78,8 +78,10 @@ def test_released_frames_leave_the_same_answers(damaged):
 def test_a_recording_reads_the_same_through_the_written_form_as_through_json(damaged, monkeypatch):
     monkeypatch.setattr(base64_bulk, "_numba_loaded", lambda: True)  # the written form
     written = facts(open_recording(damaged))
-    monkeypatch.setattr(base64_bulk, "_numba_loaded", lambda: False)  # (a small file) JSON
-    assert base64_bulk.decoder_for(1) is binascii.a2b_base64
+    monkeypatch.setattr(base64_bulk, "_numba_loaded", lambda: False)  # (a small file)
+    assert base64_bulk.strict_decoder_for(1) is base64_bulk.strict_binascii
+    same(written, facts(open_recording(damaged)))
+    monkeypatch.setattr(reader, "_written_frame_batch", lambda *a: reader._NOT_WRITTEN)  # JSON
     same(written, facts(open_recording(damaged)))
 
 
@@ -122,11 +124,13 @@ OTHER_FORMS = {  # anything else: JSON reads it
 }
 
 
+@pytest.mark.parametrize("strict", [base64_bulk.canonical, base64_bulk.strict_binascii])
 @pytest.mark.parametrize("name", list(WRITTEN) + list(OTHER_FORMS))
-def test_a_frame_batch_body_reads_as_json_reads_it(name):
+def test_a_frame_batch_body_reads_as_json_reads_it(name, strict):
+    """Each strict decoder: the compiled one of large files, binascii's of the others."""
     data, is_batch = WRITTEN.get(name) or (OTHER_FORMS[name], None)
     through_json = reader._frame_batch(7, reader._json_object(data), binascii.a2b_base64)
-    written = reader._written_frame_batch(7, data)
+    written = reader._written_frame_batch(7, data, strict)
     if name in OTHER_FORMS:
         assert written is reader._NOT_WRITTEN
     else:

@@ -7,6 +7,8 @@ loading an hour at 1 kHz took. A compiled loop decodes four characters at a time
 twenty times faster. It takes only canonical base64 (the alphabet, a length that is a multiple
 of 4, "=" only as the last one or two characters, what base64.b64encode writes); anything else
 is handed to binascii itself, so damaged or foreign text decodes, or fails, as it always did.
+The reader's strict decoders (canonical, or binascii's strict mode for smaller files) say
+instead when text is not base64 alone: the reader then reads the message as JSON.
 
 Compiling (or loading numba and its cached kernel) costs more than binascii takes on a few
 megabytes, so the compiled loop is used for large work only, or when numba is loaded anyway.
@@ -20,13 +22,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-# Characters of base64 text at which the compiled loop pays for loading numba (~0.5 s): about
-# 30 MB, 10 minutes of 1 kHz samples with their truth.
-BULK_CHARS = 30_000_000
+# Characters of base64 text at which the compiled loop pays for loading numba (~1 s here, at
+# ~4 ns a character saved): 200 MB, about 35 minutes of 1 kHz samples with their truth.
+BULK_CHARS = 200_000_000
 _ALPHABET = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/"
 _INVALID = 0x80  # a lookup value with this bit: not a character of the alphabet
+_STRICT_MODE = sys.version_info >= (3, 11)  # binascii.a2b_base64(..., strict_mode=True)
 
 Decode = Callable[[str | bytes], bytes]
+Strict = Callable[[bytes], "bytes | None"]  # the bytes of text that is base64 alone, or None
 
 _kernel = None
 
@@ -41,6 +45,23 @@ def decoder_for(chars: int) -> Decode:
     except ImportError:  # (numba is a dependency; a broken install still loads, slower)
         return binascii.a2b_base64
     return decode
+
+
+def strict_decoder_for(chars: int) -> Strict:
+    """canonical() for this many characters in all: compiled for large work (as decoder_for),
+    else binascii's strict mode, None where either finds a character outside the alphabet."""
+    return canonical if decoder_for(chars) is decode else strict_binascii
+
+
+def strict_binascii(data: bytes) -> bytes | None:
+    """binascii.a2b_base64(data) for text of the alphabet and its padding alone, else None."""
+    try:
+        if _STRICT_MODE:
+            return binascii.a2b_base64(data, strict_mode=True)
+        # (Python 3.10, no strict mode: the characters checked here)
+        return None if data.translate(None, _ALPHABET + b"=") else binascii.a2b_base64(data)
+    except binascii.Error:
+        return None
 
 
 def _numba_loaded() -> bool:

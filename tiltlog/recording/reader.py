@@ -145,10 +145,11 @@ class Recording:
         if self._batches is None or (payload and self._batches and not self._batches[0].payload):
             batches, bad = [], 0
             bodies = self._topic_bodies(layout.FRAMES.topic)
-            decode = base64_bulk.decoder_for(sum(len(data) for _log_time, data in bodies))
-            written = decode is base64_bulk.decode  # (the written form needs its strict check)
+            chars = sum(len(data) for _log_time, data in bodies)
+            decode = base64_bulk.decoder_for(chars)
+            strict = base64_bulk.strict_decoder_for(chars)
             for log_time, data in bodies:
-                batch = _written_frame_batch(log_time, data) if written else _NOT_WRITTEN
+                batch = _written_frame_batch(log_time, data, strict)
                 if batch is _NOT_WRITTEN:
                     batch = _frame_batch(log_time, _json_object(data), decode)
                 if batch is None:
@@ -470,12 +471,13 @@ _JSON_INT = re.compile(rb"-?(?:0|[1-9][0-9]*)")
 _NOT_WRITTEN = object()  # (not in the written form: read as JSON)
 
 
-def _written_frame_batch(log_time: int, data: bytes):
+def _written_frame_batch(log_time: int, data: bytes, strict: base64_bulk.Strict):
     """A FrameBatch body in the form the recorder writes, read without a JSON parser (which
     takes a quarter of a millisecond a batch, the time of all the rest of it): the values
-    between the form's literals, each string strictly canonical base64, so that it is what
-    JSON would read there. The batch _frame_batch would make of its JSON, or None where that
-    makes none; _NOT_WRITTEN for a body in any other form (JSON then reads it)."""
+    between the form's literals, each string strictly base64 (`strict`: nothing but the
+    alphabet and its padding), so that it is what JSON would read there. The batch
+    _frame_batch would make of its JSON, or None where that makes none; _NOT_WRITTEN for a
+    body in any other form (JSON then reads it)."""
     values = _written_values(data)
     if values is None:
         return _NOT_WRITTEN
@@ -484,7 +486,7 @@ def _written_frame_batch(log_time: int, data: bytes):
     ints = [boot, count, truth_count] + ([] if first == b"null" else [first])
     if not all(_JSON_INT.fullmatch(v) for v in ints):
         return _NOT_WRITTEN
-    decoded = [base64_bulk.canonical(text) for text in texts]
+    decoded = [strict(text) for text in texts]
     if any(d is None for d in decoded):
         return _NOT_WRITTEN
     frames, times, *truth = decoded
