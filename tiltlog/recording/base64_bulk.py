@@ -86,7 +86,7 @@ def canonical(data: bytes) -> bytes | None:
     n = src.size
     if n % 4:
         return None
-    pad = 0 if n == 0 else (data[-1] == 61) + (n > 1 and data[-1] == 61 and data[-2] == 61)
+    pad = 0 if n == 0 else (data[-1] == 61) + (data[-1] == 61 and data[-2] == 61)  # n >= 4
     out = np.empty(n // 4 * 3 - pad, dtype=np.uint8)
     kernel, lookup = _compiled()
     if not kernel(src, lookup, out):

@@ -59,9 +59,9 @@ class _FrameBatch:
     frames: bytes
     time_ns: np.ndarray
     truth_count: int
-    truth_b64: tuple[str, str]  # frames, device times: decoded only by load_truth
+    truth_b64: tuple[str, str]  # frames, device times: decoded only by load_truth (JSON path)
     payload: bool = True  # False: frames and truth dropped, time_ns only the first and last
-    truth_decoded: tuple[bytes, bytes] | None = None  # (read as written: already decoded)
+    truth_decoded: tuple[bytes, bytes] | None = None  # the written form's, decoded as it is read
 
     def without_payload(self) -> _FrameBatch:
         """This batch as the losses and the time offset read it (counts, first and last
@@ -522,7 +522,7 @@ def _frame_batch(log_time: int, msg: dict | None, decode: Decode) -> _FrameBatch
         boot = msg["boot"]
         if not all(isinstance(v, int) for v in (count, truth_count, boot)):
             return None
-        if first is not None and (not isinstance(first, int) or first < 0):
+        if first is not None and not isinstance(first, int):  # (its sign: _shaped_batch)
             return None
         frames = decode(msg["sample_frames"])
         times = decode(msg["sample_device_time_ns"])
